@@ -1,0 +1,34 @@
+# Two commands on a fresh machine with Python >= 3.10 and pip:
+#   make demo   create .venv, install escort, run the flagship scenario and write its report
+#   make test   create .venv with the test extras, run ruff check, ruff format --check, pytest
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+
+.PHONY: demo test reproduce bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+
+$(VENV)/.base-installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -e .
+	touch $@
+
+$(VENV)/.test-installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -e '.[test]'
+	touch $@ $(VENV)/.base-installed
+
+demo: $(VENV)/.base-installed
+	$(BIN)/escort info
+
+test: $(VENV)/.test-installed
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/pytest
+
+bench: $(VENV)/.base-installed
+	$(BIN)/python benchmarks/robot_bench.py
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

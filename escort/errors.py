@@ -1,0 +1,32 @@
+"""Every error a user of escort can cause is an :class:`EscortError`.
+
+The command-line tool catches :class:`EscortError`, prints its message on one or two lines
+without a traceback and exits with status 2. Library users can catch the base class or the
+specific child that matters to them.
+"""
+
+from __future__ import annotations
+
+
+class EscortError(Exception):
+    """Base class of all user-facing escort errors."""
+
+
+class ModelError(EscortError):
+    """A robot model cannot be built or used as asked (bad URDF, bad DH table, bad frame...)."""
+
+
+class UnreachablePose(EscortError):
+    """An inverse-kinematics query has no solution (pose outside the workspace or limits)."""
+
+
+class ShapeError(EscortError):
+    """An obstacle shape or motion was given invalid parameters."""
+
+
+class ScenarioError(EscortError):
+    """A scenario file is malformed; the message names the file, the field and the line."""
+
+
+class SimulationError(EscortError):
+    """A run could not continue (NaN or inf in the state, diverging integration...)."""
