@@ -16,7 +16,7 @@ class ModelError(EscortError):
     """A robot model cannot be built or used as asked (bad URDF, bad DH table, bad frame...)."""
 
 
-class UnreachablePose(EscortError):
+class UnreachablePose(EscortError):  # noqa: N818 (name fixed by the public API)
     """An inverse-kinematics query has no solution (pose outside the workspace or limits)."""
 
 
