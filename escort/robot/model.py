@@ -1,0 +1,437 @@
+"""What a robot is: a pinocchio model, its end-effector frame, limits and collision capsules.
+
+:class:`Robot` wraps a :class:`pinocchio.Model` and answers one-off queries (``fk``,
+``jacobian``, ``mass_matrix``...). The control loop instead evaluates a state once with
+:meth:`Robot.kinematics`, which returns a :class:`Kinematics` snapshot holding everything
+downstream needs (DESIGN.md section 2): nothing after it recomputes forward kinematics.
+
+Conventions (DESIGN.md section 4): SI units; poses are 4x4 homogeneous matrices in the world
+frame; Jacobians are geometric, rows ``[v; omega]`` in world axes at the frame origin
+(pinocchio's ``LOCAL_WORLD_ALIGNED``), eq. (3.30)-(3.34).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from escort.errors import ModelError, UnreachablePose
+from escort.robot.ik import IKSolution, numerical_ik
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class CapsuleSpec:
+    """A collision capsule rigidly attached to one joint's frame.
+
+    ``p0``, ``p1`` are the segment end points in the frame of pinocchio joint ``joint``
+    [m]; ``radius`` [m]. The capsule is the set of points within ``radius`` of the segment.
+    """
+
+    name: str
+    joint: int
+    p0: np.ndarray
+    p1: np.ndarray
+    radius: float
+
+
+def as_se3(pose: np.ndarray | pin.SE3 | None) -> pin.SE3:
+    """A 4x4 homogeneous matrix, a :class:`pinocchio.SE3` or ``None`` (identity) as SE3."""
+    if pose is None:
+        return pin.SE3.Identity()
+    if isinstance(pose, pin.SE3):
+        return pose.copy()
+    T = np.asarray(pose, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ModelError(f"a pose must be a finite 4x4 homogeneous matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise ModelError("the rotation part of a pose must be a proper rotation matrix")
+    return pin.SE3(R.copy(), T[:3, 3].copy())
+
+
+class Robot:
+    """A serial manipulator on pinocchio with an end-effector frame and collision capsules.
+
+    Parameters
+    ----------
+    name:
+        Short name used in tables and logs.
+    model:
+        The pinocchio model. Its root placement already includes the robot's base pose in
+        the world (see ``base``): ``fk`` returns world poses.
+    ee_frame:
+        Name of the end-effector frame (e.g. the KR16 flange of table 3.1).
+    capsules:
+        Collision capsules, each attached to one joint.
+    base:
+        World pose of the base (4x4 or SE3). It is folded into the model's root joints.
+    planar:
+        True for robots moving in the world xy-plane (position-only task space, 2 rows).
+    ik:
+        Analytic inverse kinematics ``ik(robot, T, q_near) -> list[IKSolution]`` or ``None``
+        for the numerical fallback (damped least squares with restarts).
+    home:
+        A named rest configuration [rad].
+    self_collision_pairs:
+        Pairs of capsule indices that can touch (non-adjacent links).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        model: pin.Model,
+        ee_frame: str,
+        capsules: Sequence[CapsuleSpec],
+        *,
+        base: np.ndarray | pin.SE3 | None = None,
+        planar: bool = False,
+        ik: Callable[[Robot, np.ndarray, np.ndarray | None], list[IKSolution]] | None = None,
+        home: np.ndarray | None = None,
+        self_collision_pairs: Sequence[tuple[int, int]] = (),
+        description: str = "",
+    ) -> None:
+        if not model.existFrame(ee_frame):
+            raise ModelError(f"robot {name!r}: no frame named {ee_frame!r} in the model")
+        if model.nq != model.nv:
+            raise ModelError(f"robot {name!r}: only revolute/prismatic chains are supported")
+        self.name = name
+        self.description = description
+        self.model = model.copy() if hasattr(model, "copy") else model
+        self.base = as_se3(base)
+        if not self.base.isIdentity():
+            for j in range(1, self.model.njoints):
+                if self.model.parents[j] == 0:
+                    self.model.jointPlacements[j] = self.base * self.model.jointPlacements[j]
+            for f in self.model.frames:
+                if f.parentJoint == 0 and f.name != "universe":
+                    f.placement = self.base * f.placement
+        self.data = self.model.createData()
+        self.ee_frame = self.model.getFrameId(ee_frame)
+        self.ee_frame_name = ee_frame
+        self.planar = planar
+        self.nq = self.model.nq
+        self.task_rows = np.array([0, 1]) if planar else np.arange(6)
+        self._ik = ik
+        self.home = np.zeros(self.nq) if home is None else np.asarray(home, dtype=float)
+        self.lower = np.asarray(self.model.lowerPositionLimit, dtype=float).copy()
+        self.upper = np.asarray(self.model.upperPositionLimit, dtype=float).copy()
+        self.velocity_limit = np.asarray(self.model.velocityLimit, dtype=float).copy()
+        effort = np.asarray(self.model.effortLimit, dtype=float).copy()
+        self.effort_limit = np.where(effort > 0, effort, np.inf)
+
+        self.capsule_specs = tuple(capsules)
+        for c in self.capsule_specs:
+            if not 1 <= c.joint < self.model.njoints:
+                raise ModelError(f"robot {name!r}: capsule {c.name!r} on unknown joint {c.joint}")
+            if c.radius < 0:
+                raise ModelError(f"robot {name!r}: capsule {c.name!r} has a negative radius")
+        self.capsule_names = tuple(c.name for c in self.capsule_specs)
+        self.capsule_radii = np.array([c.radius for c in self.capsule_specs], dtype=float)
+        self.capsule_joints = np.array([c.joint for c in self.capsule_specs], dtype=int)
+        self._capsule_local = np.array(
+            [[c.p0, c.p1] for c in self.capsule_specs], dtype=float
+        ).reshape(-1, 2, 3)  # (K, 2, 3) [m] in the carrying joint's frame
+        # Homogeneous columns (K, 4, 2) so one batched product places every capsule.
+        self._capsule_local_h = np.concatenate(
+            [self._capsule_local, np.ones((len(self.capsule_specs), 2, 1))], axis=2
+        ).transpose(0, 2, 1)
+        self._capsule_joint_list = [int(c.joint) for c in self.capsule_specs]
+        # Columns of the joint Jacobian that move each capsule (the joints supporting it).
+        self.capsule_support = np.zeros((len(self.capsule_specs), self.nq), dtype=bool)
+        for k, c in enumerate(self.capsule_specs):
+            for j in self.model.supports[c.joint]:
+                if j > 0:
+                    self.capsule_support[k, self.model.joints[j].idx_v] = True
+        self.self_collision_pairs = tuple((int(a), int(b)) for a, b in self_collision_pairs)
+        self._zero = np.zeros(self.nq)
+
+    # ---- one-off queries ---------------------------------------------------------------
+
+    @property
+    def has_analytic_ik(self) -> bool:
+        """Whether :meth:`ik_solutions` is a closed form (else numerical)."""
+        return self._ik is not None
+
+    @property
+    def n_capsules(self) -> int:
+        return len(self.capsule_specs)
+
+    @property
+    def total_mass(self) -> float:
+        """Sum of the link masses [kg]."""
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def check_q(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            raise ModelError(f"robot {self.name!r}: q must have shape ({self.nq},), not {q.shape}")
+        return q
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """World pose (4, 4) of the end-effector frame, eq. (3.2)."""
+        pin.forwardKinematics(self.model, self.data, self.check_q(q))
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame).homogeneous
+
+    def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """World pose (4, 4) of any named frame of the model."""
+        if not self.model.existFrame(frame):
+            raise ModelError(f"robot {self.name!r}: no frame named {frame!r}")
+        pin.forwardKinematics(self.model, self.data, self.check_q(q))
+        fid = self.model.getFrameId(frame)
+        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian (6, nq) of the end-effector frame, rows [v; omega], eq. (3.30)."""
+        return pin.computeFrameJacobian(self.model, self.data, self.check_q(q), self.ee_frame, LWA)
+
+    def jacobian_dot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Time derivative (6, nq) of :meth:`jacobian` along dq, eqs. (3.47)-(3.51)."""
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, self.check_q(q), dq)
+        pin.updateFramePlacement(self.model, self.data, self.ee_frame)
+        return pin.getFrameJacobianTimeVariation(self.model, self.data, self.ee_frame, LWA)
+
+    def jdot_dq(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Jdot(q, dq) @ dq (6,): end-effector acceleration with zero joint acceleration."""
+        pin.forwardKinematics(self.model, self.data, self.check_q(q), dq, self._zero)
+        return pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame, LWA).vector
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia M(q) (nq, nq), symmetric positive definite, eq. (3.38)."""
+        return pin.crba(self.model, self.data, self.check_q(q)).copy()
+
+    def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """C(q, dq) dq + G(q) (nq,) [N m]."""
+        return pin.nonLinearEffects(self.model, self.data, self.check_q(q), dq).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q) = dP/dq (nq,) [N m], eqs. (3.42)-(3.43)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, self.check_q(q)).copy()
+
+    def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Coriolis matrix C(q, dq) (nq, nq) of eqs. (3.40)-(3.41) (Christoffel symbols)."""
+        return pin.computeCoriolisMatrix(self.model, self.data, self.check_q(q), dq).copy()
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """M(q) ddq + C(q, dq) dq + G(q) (nq,) by pinocchio's RNEA."""
+        return pin.rnea(self.model, self.data, self.check_q(q), dq, ddq).copy()
+
+    def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations (nq,) solving M ddq + C dq + G = tau, by pinocchio's ABA."""
+        return pin.aba(self.model, self.data, self.check_q(q), dq, tau).copy()
+
+    def capsules(self, q: np.ndarray) -> np.ndarray:
+        """World end points (K, 2, 3) [m] of the collision capsules' segments."""
+        pin.forwardKinematics(self.model, self.data, self.check_q(q))
+        return self._capsules_from_data()
+
+    def point_jacobian(self, q: np.ndarray, capsule: int, point: np.ndarray) -> np.ndarray:
+        """Jacobian (3, nq) of the world velocity of a point fixed to capsule ``capsule``.
+
+        ``point`` is the point's current world position [m], eq. (3.32).
+        """
+        pin.computeJointJacobians(self.model, self.data, self.check_q(q))
+        J = self.data.J
+        mask = self.capsule_support[capsule]
+        Jp = J[:3] + np.cross(J[3:].T, np.asarray(point, dtype=float)).T
+        return np.where(mask, Jp, 0.0)
+
+    def _capsules_from_data(self) -> np.ndarray:
+        oMi = self.data.oMi
+        H = np.array([oMi[j].homogeneous for j in self._capsule_joint_list])  # (K, 4, 4)
+        return (H[:, :3] @ self._capsule_local_h).transpose(0, 2, 1)
+
+    # ---- the snapshot -------------------------------------------------------------------
+
+    def kinematics(self, q: np.ndarray, dq: np.ndarray, *, gravity: bool = False) -> Kinematics:
+        """Evaluate a state once: see :class:`Kinematics`. ``gravity`` adds G(q) alone."""
+        m, d = self.model, self.data
+        q = np.asarray(q, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        M = pin.crba(m, d, q)
+        h = pin.nonLinearEffects(m, d, q, dq)
+        G = pin.computeGeneralizedGravity(m, d, q) if gravity else None
+        pin.forwardKinematics(m, d, q, dq, self._zero)
+        pin.computeJointJacobians(m, d)
+        oMf = pin.updateFramePlacement(m, d, self.ee_frame)
+        J = pin.getFrameJacobian(m, d, self.ee_frame, LWA)
+        jdot_dq = pin.getFrameClassicalAcceleration(m, d, self.ee_frame, LWA).vector
+        return Kinematics(
+            robot=self,
+            q=q,
+            dq=dq,
+            T=oMf.homogeneous,
+            J=J,
+            v=J @ dq,
+            jdot_dq=jdot_dq,
+            M=M,
+            h=h,
+            G=G,
+            capsules=self._capsules_from_data(),
+            joint_jacobians=d.J.copy(),
+        )
+
+    # ---- inverse kinematics --------------------------------------------------------------
+
+    def ik_solutions(
+        self,
+        T: np.ndarray,
+        q_near: np.ndarray | None = None,
+        *,
+        within_limits: bool = False,
+    ) -> list[IKSolution]:
+        """All inverse-kinematics solutions of world pose ``T`` (4, 4), each with its branch.
+
+        Analytic where the robot has a closed form (the KR16, section 3.2; the planar
+        elbow), else damped least squares with restarts. Sorted by distance to ``q_near``
+        when given (joint angles are then shifted by multiples of 2 pi towards ``q_near``
+        where the joint range allows). An unreachable pose gives an empty list, never NaN.
+        """
+        T = np.asarray(T, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ModelError("ik: the target must be a finite 4x4 homogeneous matrix")
+        if q_near is not None:
+            q_near = self.check_q(q_near)
+        if self._ik is not None:
+            solutions = self._ik(self, T, q_near)
+        else:
+            solutions = numerical_ik(self, T, q_near)
+        if not solutions:
+            return []
+        Q = np.array([s.q for s in solutions])  # (k, nq)
+        if q_near is not None:
+            Q = self._unwrap_towards(Q, q_near)
+        keep = np.ones(len(Q), dtype=bool)
+        if within_limits:
+            tol = 1e-9
+            keep = np.all((Q >= self.lower - tol) & (Q <= self.upper + tol), axis=1)
+        order = np.flatnonzero(keep)
+        if q_near is not None:
+            order = order[np.argsort(np.linalg.norm(Q[order] - q_near, axis=1), kind="stable")]
+        return [IKSolution(Q[i], solutions[i].branch) for i in order]
+
+    def ik(
+        self, T: np.ndarray, q_near: np.ndarray | None = None, *, within_limits: bool = False
+    ) -> np.ndarray:
+        """All inverse-kinematics solutions (k, nq) of ``T``; see :meth:`ik_solutions`."""
+        sols = self.ik_solutions(T, q_near, within_limits=within_limits)
+        return np.array([s.q for s in sols]).reshape(len(sols), self.nq)
+
+    def ik_one(
+        self,
+        T: np.ndarray,
+        q_near: np.ndarray | None = None,
+        *,
+        branch: str | None = None,
+        within_limits: bool = True,
+    ) -> np.ndarray:
+        """The solution closest to ``q_near`` (optionally on a named branch).
+
+        Raises :class:`UnreachablePose` when there is none.
+        """
+        sols = self.ik_solutions(T, q_near, within_limits=within_limits)
+        if branch is not None:
+            sols = [s for s in sols if s.branch.matches(branch)]
+        if not sols:
+            where = f" on branch {branch!r}" if branch else ""
+            limits = " within the joint limits" if within_limits else ""
+            raise UnreachablePose(
+                f"robot {self.name!r}: no inverse-kinematics solution{where}{limits} for "
+                f"position {np.round(T[:3, 3], 4).tolist()} m"
+            )
+        return sols[0].q
+
+    def _unwrap_towards(self, Q: np.ndarray, q_near: np.ndarray) -> np.ndarray:
+        """Shift angles (k, nq) by 2 pi k towards q_near where the shifted angle stays in range."""
+        two_pi = 2.0 * np.pi
+        shifted = Q + np.round((q_near - Q) / two_pi) * two_pi
+        ok = (shifted >= self.lower - 1e-9) & (shifted <= self.upper + 1e-9)
+        return np.where(ok, shifted, Q)
+
+    # ---- description ---------------------------------------------------------------------
+
+    def reach(self, samples: int = 20000, seed: int = 0) -> float:
+        """Largest distance [m] from the first joint's axis to the end-effector frame origin.
+
+        Estimated over ``samples`` random configurations within the joint limits and the
+        zero configuration (deterministic for a given seed).
+        """
+        rng = np.random.default_rng(seed)
+        lo = np.maximum(self.lower, -np.pi)
+        hi = np.minimum(self.upper, np.pi)
+        qs = np.vstack([np.zeros(self.nq), self.home, rng.uniform(lo, hi, (samples, self.nq))])
+        pin.forwardKinematics(self.model, self.data, self.home)
+        axis_origin = self.data.oMi[1].translation.copy()
+        axis = self.data.oMi[1].rotation[:, 2].copy()
+        best = 0.0
+        for q in qs:
+            p = self.fk(q)[:3, 3] - axis_origin
+            best = max(best, float(np.linalg.norm(p - (p @ axis) * axis)))
+        return best
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.nq}, capsules={self.n_capsules})"
+
+
+@dataclass(eq=False, slots=True)
+class Kinematics:
+    """One evaluated state of a robot (DESIGN.md section 2): read it, never recompute it.
+
+    All vectors are in world axes. Fields:
+
+    - ``q``, ``dq``: the state [rad, rad/s];
+    - ``T`` (4, 4): end-effector pose; ``x`` (3,) and ``R`` (3, 3) are views of it;
+    - ``J`` (6, nq): geometric Jacobian of the end-effector frame, rows [v; omega] (3.30);
+    - ``v`` (6,): end-effector twist J dq [m/s; rad/s];
+    - ``jdot_dq`` (6,): Jdot dq, the end-effector acceleration when ddq = 0 (5.8);
+    - ``M`` (nq, nq): joint-space inertia (3.38); ``h`` (nq,): C(q, dq) dq + G(q);
+    - ``G`` (nq,) or ``None``: gravity alone, when asked for;
+    - ``capsules`` (K, 2, 3): capsule segment end points [m];
+    - ``joint_jacobians`` (6, nq): pinocchio's world-frame joint Jacobian (spatial velocity
+      columns at the world origin), from which :meth:`point_jacobians` builds (3.32).
+    """
+
+    robot: Robot
+    q: np.ndarray
+    dq: np.ndarray
+    T: np.ndarray
+    J: np.ndarray
+    v: np.ndarray
+    jdot_dq: np.ndarray
+    M: np.ndarray
+    h: np.ndarray
+    G: np.ndarray | None
+    capsules: np.ndarray
+    joint_jacobians: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        """End-effector position (3,) [m]."""
+        return self.T[:3, 3]
+
+    @property
+    def R(self) -> np.ndarray:
+        """End-effector orientation (3, 3)."""
+        return self.T[:3, :3]
+
+    def point_jacobians(self, capsules: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Jacobians (P, 3, nq) of points (P, 3) [m] fixed to capsules (P,), eq. (3.32).
+
+        Column i is z_i x (p - o_i) for the joints that move the capsule, zero otherwise;
+        computed from the world joint Jacobian as v_i + omega_i x p.
+        """
+        J = self.joint_jacobians
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        Jp = J[:3].T[None] + np.cross(J[3:].T[None], points[:, None, :])  # (P, nq, 3)
+        mask = self.robot.capsule_support[np.asarray(capsules, dtype=int).reshape(-1)]
+        return np.where(mask[:, :, None], Jp, 0.0).transpose(0, 2, 1)
+
+    def capsule_velocities(self) -> np.ndarray:
+        """World velocities (K, 2, 3) [m/s] of the capsule segment end points."""
+        K = self.robot.n_capsules
+        Jp = self.point_jacobians(np.repeat(np.arange(K), 2), self.capsules.reshape(-1, 3))
+        return (Jp @ self.dq).reshape(K, 2, 3)
