@@ -1,0 +1,567 @@
+// escort run report: the 3-D replay (three.js, bundled in the page as the global THREE).
+//
+// Reads the JSON in #escort-meta and the deflated, byte-shuffled float32 arrays in
+// #escort-frames (see escort/viz/replay.py), builds the scene once and then only moves
+// capsules, obstacles, frames and closest-point lines from frame to frame. It renders on
+// demand: while playing, or when the view or the time slider changes.
+// World frame: z up, metres. Exposes window.escortReplay for tests and for the console.
+(function () {
+  "use strict";
+
+  const COLORS = {
+    follower: 0xe6550d,
+    leader: 0x1f77b4,
+    obstacle: 0x8c8c8c,
+    plane: 0x9aa5b1,
+    reference: 0x222222,
+    background: 0xf5f7fa,
+  };
+  const SPEEDS = [0.1, 0.25, 0.5, 1, 2, 4];
+
+  function fail(message, error) {
+    const status = document.getElementById("viewer-status");
+    if (status) {
+      status.textContent = message;
+      status.hidden = false;
+    }
+    document.body.dataset.replay = "failed";
+    if (error) console.error(message, error);
+  }
+
+  function base64Bytes(text) {
+    const bin = atob(text.replace(/\s+/g, ""));
+    const out = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i++) out[i] = bin.charCodeAt(i);
+    return out;
+  }
+
+  async function inflate(bytes) {
+    if (typeof DecompressionStream === "undefined") {
+      throw new Error("this browser cannot inflate the replay data (no DecompressionStream)");
+    }
+    const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("deflate"));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  }
+
+  function unshuffle(bytes) {
+    const n = bytes.length / 4;
+    const out = new Uint8Array(bytes.length);
+    for (let b = 0; b < 4; b++) {
+      const src = b * n;
+      for (let i = 0; i < n; i++) out[4 * i + b] = bytes[src + i];
+    }
+    return out.buffer;
+  }
+
+  function arrays(meta, buffer) {
+    const out = {};
+    for (const [name, a] of Object.entries(meta.arrays)) {
+      const Type = a.dtype === "u32" ? Uint32Array : Float32Array;
+      out[name] = new Type(buffer, a.offset, a.length);
+    }
+    return out;
+  }
+
+  // ---------------------------------------------------------------- colours by distance
+  // Red at contact, amber inside rho0, green beyond (same map as the figures).
+  const STOPS = [
+    [0.0, [0.839, 0.153, 0.157]],
+    [0.25, [1.0, 0.596, 0.0]],
+    [0.5, [1.0, 0.835, 0.31]],
+    [0.75, [0.4, 0.733, 0.416]],
+    [1.0, [0.18, 0.49, 0.196]],
+  ];
+  function distanceColor(d, rho0, color) {
+    const x = Math.min(Math.max(d / rho0, 0), 1);
+    for (let i = 1; i < STOPS.length; i++) {
+      if (x <= STOPS[i][0]) {
+        const [x0, c0] = STOPS[i - 1];
+        const [x1, c1] = STOPS[i];
+        const s = (x - x0) / (x1 - x0);
+        color.setRGB(c0[0] + s * (c1[0] - c0[0]), c0[1] + s * (c1[1] - c0[1]),
+          c0[2] + s * (c1[2] - c0[2]));
+        return color;
+      }
+    }
+    return color.setRGB(0.18, 0.49, 0.196);
+  }
+
+  // ------------------------------------------------------------------------ the scene
+  function build(meta, A) {
+    const container = document.getElementById("viewer");
+    const canvasHolder = document.getElementById("viewer-canvas");
+    const F = meta.frames;
+    const lo = new THREE.Vector3(...meta.bounds[0]);
+    const hi = new THREE.Vector3(...meta.bounds[1]);
+    const center = lo.clone().add(hi).multiplyScalar(0.5);
+    const radius = Math.max(hi.clone().sub(lo).length() / 2, 0.5);
+
+    const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    canvasHolder.appendChild(renderer.domElement);
+    const scene = new THREE.Scene();
+    scene.background = new THREE.Color(COLORS.background);
+    const camera = new THREE.PerspectiveCamera(40, 1, radius / 200, radius * 40);
+    const controls = new THREE.OrbitControls(camera, renderer.domElement);
+    controls.enableDamping = false;
+
+    scene.add(new THREE.HemisphereLight(0xffffff, 0x8090a0, 2.2));
+    const sun = new THREE.DirectionalLight(0xffffff, 2.0);
+    sun.position.set(center.x + 3 * radius, center.y - 4 * radius, center.z + 6 * radius);
+    scene.add(sun);
+
+    // floor grid (z = 0, or under a planar scene) and the world axes
+    const gridSize = Math.ceil(radius * 3);
+    const grid = new THREE.GridHelper(gridSize, gridSize * 4, 0xb0b8c0, 0xd8dde2);
+    grid.rotation.x = Math.PI / 2;
+    grid.position.set(Math.round(center.x), Math.round(center.y), meta.planar ? -0.07 : 0);
+    scene.add(grid);
+    scene.add(triad(0.3, 1.0));
+
+    const Y = new THREE.Vector3(0, 1, 0);
+    const Z = new THREE.Vector3(0, 0, 1);
+    const tmpA = new THREE.Vector3();
+    const tmpB = new THREE.Vector3();
+    const tmpD = new THREE.Vector3();
+
+    // robots: one CapsuleGeometry per link (rigid: fixed length), moved every frame
+    const robots = {};
+    for (const [role, info] of Object.entries(meta.robots)) {
+      const mat = new THREE.MeshStandardMaterial({
+        color: COLORS[role] || 0x888888,
+        roughness: 0.55,
+        metalness: 0.1,
+        transparent: role === "leader",
+        opacity: role === "leader" ? 0.85 : 1.0,
+      });
+      const group = new THREE.Group();
+      group.name = role;
+      const meshes = info.radii.map((r, k) => {
+        const m = new THREE.Mesh(
+          new THREE.CapsuleGeometry(r, Math.max(info.lengths[k], 1e-4), 6, 18), mat);
+        group.add(m);
+        return m;
+      });
+      scene.add(group);
+      robots[role] = { group, meshes, data: A[role + "_capsules"], K: info.radii.length };
+    }
+
+    function placeSegment(mesh, data, base, scaleLength) {
+      tmpA.set(data[base], data[base + 1], data[base + 2]);
+      tmpB.set(data[base + 3], data[base + 4], data[base + 5]);
+      mesh.position.copy(tmpA).add(tmpB).multiplyScalar(0.5);
+      tmpD.copy(tmpB).sub(tmpA);
+      const len = tmpD.length();
+      if (len > 1e-9) mesh.quaternion.setFromUnitVectors(Y, tmpD.multiplyScalar(1 / len));
+      if (scaleLength) mesh.scale.set(1, Math.max(len, 1e-6), 1);
+      return len;
+    }
+
+    // obstacles
+    const obstacles = [];
+    const solid = new THREE.MeshStandardMaterial({
+      color: COLORS.obstacle, roughness: 0.8, transparent: true, opacity: 0.6,
+    });
+    const planeMat = new THREE.MeshStandardMaterial({
+      color: COLORS.plane, roughness: 0.9, transparent: true, opacity: 0.16,
+      side: THREE.DoubleSide, depthWrite: false,
+    });
+    const edgeMat = new THREE.LineBasicMaterial({ color: 0x6b7785, transparent: true, opacity: 0.6 });
+    for (const [j, o] of meta.obstacles.entries()) {
+      const group = new THREE.Group();
+      group.name = o.name;
+      for (const item of o.items) {
+        const obj = renderItem(item, A, solid, planeMat, edgeMat, center, radius, meta.planar);
+        if (obj) group.add(obj);
+      }
+      setPose(group, o.pose, 0);
+      scene.add(group);
+      obstacles.push({ group, data: o.moving ? A["obstacle" + j + "_pose"] : null });
+    }
+
+    // reference and follower frames, the reference marker, the tool paths
+    const frameSize = Math.max(radius * 0.08, 0.08);
+    const refFrame = triad(frameSize, 0.55);
+    const folFrame = triad(frameSize * 1.25, 1.0);
+    const refMarker = new THREE.Mesh(new THREE.SphereGeometry(frameSize * 0.12, 16, 12),
+      new THREE.MeshBasicMaterial({ color: 0xd62728 }));
+    const frames = new THREE.Group();
+    frames.add(refFrame, folFrame, refMarker);
+    scene.add(frames);
+
+    const paths = new THREE.Group();
+    const pathLines = {};
+    for (const role of ["reference", "follower"]) {
+      const pose = A[role + "_pose"];
+      if (!pose) continue;
+      const pts = new Float32Array(F * 3);
+      for (let i = 0; i < F; i++) {
+        pts[3 * i] = pose[7 * i];
+        pts[3 * i + 1] = pose[7 * i + 1];
+        pts[3 * i + 2] = pose[7 * i + 2];
+      }
+      const g = new THREE.BufferGeometry();
+      g.setAttribute("position", new THREE.BufferAttribute(pts, 3));
+      const line = new THREE.Line(g, new THREE.LineBasicMaterial({
+        color: role === "reference" ? 0x555555 : COLORS.follower,
+        transparent: true, opacity: role === "reference" ? 0.55 : 0.9,
+      }));
+      pathLines[role] = line;
+      paths.add(line);
+    }
+    scene.add(paths);
+
+    // closest-point lines: thin cylinders coloured by distance
+    const lineGroup = new THREE.Group();
+    const lineMeshes = [];
+    const lineThickness = Math.max(radius * 0.004, 0.006);
+    const cyl = new THREE.CylinderGeometry(lineThickness, lineThickness, 1, 8, 1);
+    for (let s = 0; s < meta.lines.length; s++) {
+      const m = new THREE.Mesh(cyl, new THREE.MeshBasicMaterial({ color: 0xffffff }));
+      lineGroup.add(m);
+      lineMeshes.push(m);
+    }
+    scene.add(lineGroup);
+    const S = meta.lines.length;
+    const lineColor = new THREE.Color();
+
+    // ------------------------------------------------------------------ per frame
+    const hud = {
+      time: document.getElementById("hud-time"),
+      error: document.getElementById("hud-error"),
+      clearance: document.getElementById("hud-clearance"),
+    };
+    let current = -1;
+    function setFrame(i) {
+      i = Math.max(0, Math.min(F - 1, Math.round(i)));
+      current = i;
+      for (const r of Object.values(robots)) {
+        if (!r.data) continue;
+        for (let k = 0; k < r.K; k++) placeSegment(r.meshes[k], r.data, (i * r.K + k) * 6, false);
+      }
+      for (const o of obstacles) if (o.data) setPose(o.group, o.data, i);
+      const ref = A.reference_pose;
+      const fol = A.follower_pose;
+      if (ref) {
+        setPose(refFrame, ref, i);
+        refMarker.position.set(ref[7 * i], ref[7 * i + 1], ref[7 * i + 2]);
+      }
+      if (fol) setPose(folFrame, fol, i);
+      if (pathLines.follower) pathLines.follower.geometry.setDrawRange(0, i + 1);
+      if (S) {
+        const d = A.line_distance;
+        const show = 2 * meta.rho0;
+        for (let s = 0; s < S; s++) {
+          const dist = d[i * S + s];
+          const m = lineMeshes[s];
+          if (!(dist < show)) {
+            m.visible = false;
+            continue;
+          }
+          tmpA.set(...A.line_robot.subarray((i * S + s) * 3, (i * S + s) * 3 + 3));
+          tmpB.set(...A.line_obstacle.subarray((i * S + s) * 3, (i * S + s) * 3 + 3));
+          m.position.copy(tmpA).add(tmpB).multiplyScalar(0.5);
+          tmpD.copy(tmpB).sub(tmpA);
+          const len = tmpD.length();
+          m.visible = len > 1e-6;
+          if (m.visible) {
+            m.quaternion.setFromUnitVectors(Y, tmpD.multiplyScalar(1 / len));
+            m.scale.set(1, len, 1);
+          }
+          m.material.color.copy(distanceColor(dist, meta.rho0, lineColor));
+        }
+      }
+      const t = A.t[i];
+      hud.time.textContent = t.toFixed(2) + " s";
+      if (hud.error && A.error_norm) hud.error.textContent = (1000 * A.error_norm[i]).toFixed(1) + " mm";
+      if (hud.clearance && A.min_clearance) {
+        hud.clearance.textContent = (1000 * A.min_clearance[i]).toFixed(0) + " mm";
+        hud.clearance.classList.toggle("alarm", A.min_clearance[i] <= 0);
+      }
+      slider.value = String(i);
+      timeLabel.textContent = t.toFixed(2) + " / " + A.t[F - 1].toFixed(2) + " s";
+      requestRender();
+    }
+
+    // ------------------------------------------------------------------ camera views
+    function view(name) {
+      const dist = radius * 2.6;
+      controls.target.copy(center);
+      camera.up.set(0, 0, 1);
+      let dir;
+      if (name === "top" || (name === "iso" && meta.planar)) {
+        camera.up.set(0, 1, 0);
+        dir = new THREE.Vector3(0, 0, 1);
+      } else if (name === "front") dir = new THREE.Vector3(0, -1, 0);
+      else if (name === "side") dir = new THREE.Vector3(1, 0, 0);
+      else dir = new THREE.Vector3(1.3, -1.7, 1.0).normalize();
+      camera.position.copy(center).addScaledVector(dir, dist);
+      camera.lookAt(center);
+      controls.update();
+      requestRender();
+    }
+
+    // ------------------------------------------------------------------ rendering
+    let renderQueued = false;
+    function render() {
+      renderQueued = false;
+      renderer.render(scene, camera);
+    }
+    function requestRender() {
+      if (!renderQueued) {
+        renderQueued = true;
+        requestAnimationFrame(render);
+      }
+    }
+    function resize() {
+      const w = Math.max(canvasHolder.clientWidth, 100);
+      const h = Math.max(canvasHolder.clientHeight, 100);
+      renderer.setSize(w, h, false);
+      renderer.domElement.style.width = "100%";
+      renderer.domElement.style.height = "100%";
+      camera.aspect = w / h;
+      camera.updateProjectionMatrix();
+      requestRender();
+    }
+    controls.addEventListener("change", requestRender);
+    if (typeof ResizeObserver !== "undefined") new ResizeObserver(resize).observe(canvasHolder);
+    window.addEventListener("resize", resize);
+
+    // ------------------------------------------------------------------ controls
+    const slider = document.getElementById("time-slider");
+    const timeLabel = document.getElementById("time-label");
+    const playButton = document.getElementById("play");
+    const speedSelect = document.getElementById("speed");
+    slider.max = String(F - 1);
+    for (const s of SPEEDS) {
+      const opt = document.createElement("option");
+      opt.value = String(s);
+      opt.textContent = s + "\u00d7";
+      if (s === 1) opt.selected = true;
+      speedSelect.appendChild(opt);
+    }
+    let playing = false;
+    let simTime = 0;
+    let lastWall = 0;
+    function frameAt(time) {
+      // last frame whose time is <= time (binary search)
+      let a = 0;
+      let b = F - 1;
+      while (a < b) {
+        const m = (a + b + 1) >> 1;
+        if (A.t[m] <= time) a = m;
+        else b = m - 1;
+      }
+      return a;
+    }
+    function tick(now) {
+      if (!playing) return;
+      const dt = Math.min((now - lastWall) / 1000, 0.25);
+      lastWall = now;
+      simTime += dt * Number(speedSelect.value);
+      if (simTime >= A.t[F - 1]) {
+        if (document.getElementById("loop").checked) simTime = A.t[0];
+        else {
+          simTime = A.t[F - 1];
+          setPlaying(false);
+        }
+      }
+      setFrame(frameAt(simTime));
+      if (playing) requestAnimationFrame(tick);
+    }
+    function setPlaying(on) {
+      playing = on;
+      playButton.textContent = on ? "\u275a\u275a Pause" : "\u25b6 Play";
+      playButton.setAttribute("aria-pressed", on ? "true" : "false");
+      if (on) {
+        if (current >= F - 1) setFrame(0);
+        simTime = A.t[Math.max(current, 0)];
+        lastWall = performance.now();
+        requestAnimationFrame(tick);
+      }
+    }
+    playButton.addEventListener("click", () => setPlaying(!playing));
+    slider.addEventListener("input", () => {
+      setFrame(Number(slider.value));
+      simTime = A.t[current];
+    });
+    document.addEventListener("keydown", (ev) => {
+      if (ev.target && ["INPUT", "SELECT", "TEXTAREA"].includes(ev.target.tagName) &&
+          ev.target.type !== "range") return;
+      if (ev.code === "Space") {
+        ev.preventDefault();
+        setPlaying(!playing);
+      } else if (ev.code === "ArrowRight" || ev.code === "ArrowLeft") {
+        if (ev.target === slider) return;
+        setFrame(current + (ev.code === "ArrowRight" ? 1 : -1));
+      }
+    });
+    for (const btn of document.querySelectorAll("[data-view]")) {
+      btn.addEventListener("click", () => view(btn.dataset.view));
+    }
+    const toggles = { paths, lines: lineGroup, frames, leader: robots.leader && robots.leader.group };
+    for (const box of document.querySelectorAll("[data-toggle]")) {
+      const obj = toggles[box.dataset.toggle];
+      if (!obj) {
+        box.closest("label").hidden = true;
+        continue;
+      }
+      box.addEventListener("change", () => {
+        obj.visible = box.checked;
+        requestRender();
+      });
+    }
+    const wallsBox = document.querySelector("[data-toggle-walls]");
+    if (wallsBox) {
+      wallsBox.addEventListener("change", () => {
+        for (const o of obstacles) o.group.visible = wallsBox.checked;
+        requestRender();
+      });
+    }
+
+    resize();
+    view("iso");
+    setFrame(0);
+    render();
+    document.body.dataset.replay = "ready";
+    window.escortReplay = {
+      frames: F,
+      setFrame: (i) => {
+        setFrame(i);
+        render();
+      },
+      get frame() {
+        return current;
+      },
+      play: () => setPlaying(true),
+      pause: () => setPlaying(false),
+      view,
+      renderer,
+      threeRevision: THREE.REVISION,
+    };
+  }
+
+  function triad(size, strength) {
+    const g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.BufferAttribute(new Float32Array([
+      0, 0, 0, size, 0, 0, 0, 0, 0, 0, size, 0, 0, 0, 0, 0, 0, size]), 3));
+    const c = strength;
+    const w = 1 - strength;
+    g.setAttribute("color", new THREE.BufferAttribute(new Float32Array([
+      1, w, w, 1, w, w, w, 0.75 * c + w, w, w, 0.75 * c + w, w, w, w, 1, w, w, 1]), 3));
+    return new THREE.LineSegments(g, new THREE.LineBasicMaterial({ vertexColors: true }));
+  }
+
+  function setPose(obj, data, i) {
+    const b = 7 * i;
+    obj.position.set(data[b], data[b + 1], data[b + 2]);
+    obj.quaternion.set(data[b + 3], data[b + 4], data[b + 5], data[b + 6]);
+  }
+
+  function renderItem(item, A, solid, planeMat, edgeMat, center, radius, planar) {
+    let mesh = null;
+    const Z = new THREE.Vector3(0, 0, 1);
+    const Y = new THREE.Vector3(0, 1, 0);
+    switch (item.type) {
+      case "sphere":
+        mesh = new THREE.Mesh(new THREE.SphereGeometry(item.radius, 32, 20), solid);
+        break;
+      case "ellipsoid":
+        mesh = new THREE.Mesh(new THREE.SphereGeometry(1, 32, 20), solid);
+        mesh.scale.set(...item.radii);
+        break;
+      case "box":
+        mesh = new THREE.Mesh(new THREE.BoxGeometry(...item.size), solid);
+        mesh.add(new THREE.LineSegments(new THREE.EdgesGeometry(mesh.geometry), edgeMat));
+        break;
+      case "cylinder": {
+        mesh = new THREE.Mesh(new THREE.CylinderGeometry(item.radius, item.radius, item.length, 32), solid);
+        const wrap = new THREE.Group();
+        mesh.quaternion.setFromUnitVectors(Y, Z);
+        wrap.add(mesh);
+        mesh = wrap;
+        break;
+      }
+      case "capsule": {
+        const p0 = new THREE.Vector3(...item.p0);
+        const p1 = new THREE.Vector3(...item.p1);
+        const d = p1.clone().sub(p0);
+        const len = d.length();
+        const m = new THREE.Mesh(new THREE.CapsuleGeometry(item.radius, Math.max(len, 1e-4), 6, 18), solid);
+        m.position.copy(p0).add(p1).multiplyScalar(0.5);
+        if (len > 1e-9) m.quaternion.setFromUnitVectors(Y, d.normalize());
+        const wrap = new THREE.Group();
+        wrap.add(m);
+        return wrap;
+      }
+      case "plane": {
+        const n = new THREE.Vector3(...item.normal).normalize();
+        const size = radius * 2.4;
+        if (planar) {
+          // a planar half-space: a slab on its solid side, as thick as the planar shapes
+          const depth = Math.max(radius * 0.15, 0.1);
+          const slab = new THREE.Mesh(new THREE.BoxGeometry(size, depth, 0.12), solid);
+          const tangent = new THREE.Vector3(-n.y, n.x, 0);
+          slab.quaternion.setFromRotationMatrix(new THREE.Matrix4().makeBasis(tangent, n, Z));
+          const c = center.clone().addScaledVector(n, item.offset - n.dot(center));
+          c.z = 0;
+          slab.position.copy(c).addScaledVector(n, -depth / 2);
+          slab.add(new THREE.LineSegments(new THREE.EdgesGeometry(slab.geometry), edgeMat));
+          return slab;
+        }
+        const m = new THREE.Mesh(new THREE.PlaneGeometry(size, size), planeMat);
+        m.quaternion.setFromUnitVectors(Z, n);
+        // the point of the boundary plane nearest to the scene centre
+        const c = center.clone().addScaledVector(n, item.offset - n.dot(center));
+        m.position.copy(c);
+        m.add(new THREE.LineSegments(new THREE.EdgesGeometry(m.geometry), edgeMat));
+        m.renderOrder = 2;
+        return m;
+      }
+      case "mesh": {
+        const g = new THREE.BufferGeometry();
+        g.setAttribute("position", new THREE.BufferAttribute(A[item.mesh + "_v"], 3));
+        g.setIndex(new THREE.BufferAttribute(A[item.mesh + "_f"], 1));
+        g.computeVertexNormals();
+        mesh = new THREE.Mesh(g, solid);
+        break;
+      }
+      default:
+        return null;
+    }
+    mesh.position.add(new THREE.Vector3(...item.center));
+    const q = new THREE.Quaternion(...item.quat);
+    mesh.quaternion.premultiply(q);
+    return mesh;
+  }
+
+  async function main() {
+    let meta;
+    try {
+      meta = JSON.parse(document.getElementById("escort-meta").textContent);
+    } catch (e) {
+      fail("The replay data is damaged.", e);
+      return;
+    }
+    if (typeof THREE === "undefined") {
+      fail("three.js is missing from this page.", new Error("THREE undefined"));
+      return;
+    }
+    const probe = document.createElement("canvas");
+    if (!(probe.getContext("webgl2") || probe.getContext("webgl"))) {
+      fail("This browser has no WebGL: the 3-D replay cannot be shown (the figures below can).");
+      return;
+    }
+    try {
+      const packed = base64Bytes(document.getElementById("escort-frames").textContent);
+      const buffer = unshuffle(await inflate(packed));
+      build(meta, arrays(meta, buffer));
+      document.getElementById("viewer-status").hidden = true;
+    } catch (e) {
+      fail("The 3-D replay could not start: " + e.message, e);
+    }
+  }
+
+  if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", main);
+  else main();
+})();

@@ -1,0 +1,243 @@
+"""Reading a run directory (``docs/log-format.md``) for figures and the report.
+
+:func:`load_run` reads ``log.npz``, ``scene.json``, ``summary.json`` and ``scenario.toml``
+into a :class:`RunData`. Arrays are loaded lazily, key by key, so a figure that needs only
+``t`` and ``det_j`` never reads the (large) witness-point arrays of a 60 s run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from escort.errors import EscortError
+
+__all__ = [
+    "AVOIDANCE_KEYS",
+    "RunData",
+    "atomic_write",
+    "decimation_indices",
+    "load_run",
+    "quaternion_matrices",
+    "rpy",
+]
+
+#: Keys the log has only when obstacle avoidance ran (docs/log-format.md).
+AVOIDANCE_KEYS = (
+    "clearance",
+    "estimated_distance",
+    "closest_robot_point",
+    "closest_obstacle_point",
+    "repulsive_force",
+    "projected_position_error",
+    "contact_normal",
+    "active_contacts",
+)
+
+
+class _LazyLog(Mapping):
+    """``log.npz`` as a read-only mapping that loads (and caches) each array on first use."""
+
+    def __init__(self, path: Path) -> None:
+        self._npz = np.load(path, allow_pickle=False)
+        self._cache: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._cache:
+            if key not in self._npz.files:
+                raise KeyError(key)
+            self._cache[key] = self._npz[key]
+        return self._cache[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._npz.files)
+
+    def __len__(self) -> int:
+        return len(self._npz.files)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._npz.files
+
+    def close(self) -> None:
+        self._npz.close()
+
+
+@dataclass
+class RunData:
+    """One run directory: the log (a mapping of arrays), the scene, the summary.
+
+    ``log`` maps the keys of ``docs/log-format.md`` to arrays; ``scene`` and ``summary``
+    are the parsed JSON documents; ``scenario_text`` is ``scenario.toml`` (or ``""``).
+    """
+
+    path: Path
+    log: Mapping[str, np.ndarray]
+    scene: dict
+    summary: dict
+    scenario_text: str = ""
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    # ---- conveniences ---------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return str(self.scene.get("scenario") or self.summary.get("scenario") or self.path.name)
+
+    @property
+    def description(self) -> str:
+        return str(self.scene.get("description", ""))
+
+    @property
+    def planar(self) -> bool:
+        return bool(self.scene.get("planar", False))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.log["t"]
+
+    @property
+    def rho0(self) -> float | None:
+        value = self.scene.get("rho0")
+        return None if value is None else float(value)
+
+    @property
+    def has_avoidance(self) -> bool:
+        """Whether the log carries the obstacle-avoidance keys (with at least one pair)."""
+        return "clearance" in self.log and self.log["clearance"].size > 0
+
+    @property
+    def obstacles(self) -> list[dict]:
+        return list(self.scene.get("obstacles", []))
+
+    def robot_scene(self, role: str) -> dict:
+        return dict(self.scene.get("robots", {}).get(role, {}))
+
+    def pair_names(self) -> list[str]:
+        """Names of the pair axis P: the obstacles, then the leader's capsules."""
+        names = [str(o.get("name", f"obstacle {j}")) for j, o in enumerate(self.obstacles)]
+        leader = self.robot_scene("leader").get("capsule_names", [])
+        names += [f"leader {n}" for n in leader]
+        if self.has_avoidance:
+            P = self.log["clearance"].shape[2]
+            names = (names + [f"pair {j}" for j in range(len(names), P)])[:P]
+        return names
+
+    def has(self, *keys: str) -> bool:
+        return all(k in self.log for k in keys)
+
+    def cached(self, key: str, compute: Callable[[], object]):
+        """Memoize a derived quantity (rotation matrices, angles) shared by several figures."""
+        if key not in self._cache:
+            self._cache[key] = compute()
+        return self._cache[key]
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return {}
+    except json.JSONDecodeError as exc:
+        raise EscortError(f"{path}: not valid JSON ({exc})") from exc
+
+
+def load_run(run_dir: str | os.PathLike) -> RunData:
+    """Read a run directory written by ``escort run`` (see ``docs/log-format.md``).
+
+    Raises :class:`~escort.errors.EscortError` when the directory or its ``log.npz`` is
+    missing or unreadable; ``scene.json``, ``summary.json`` and ``scenario.toml`` are
+    optional (empty when absent).
+    """
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise EscortError(f"{path}: not a run directory")
+    log_path = path / "log.npz"
+    if not log_path.is_file():
+        raise EscortError(f"{path}: no log.npz (is this a run directory written by escort run?)")
+    try:
+        log = _LazyLog(log_path)
+    except (OSError, ValueError) as exc:
+        raise EscortError(f"{log_path}: cannot read the log ({exc})") from exc
+    if "t" not in log:
+        raise EscortError(f"{log_path}: the log has no time axis 't'")
+    scenario = path / "scenario.toml"
+    text = scenario.read_text(encoding="utf-8") if scenario.is_file() else ""
+    return RunData(
+        path=path,
+        log=log,
+        scene=_read_json(path / "scene.json"),
+        summary=_read_json(path / "summary.json"),
+        scenario_text=text,
+    )
+
+
+# ---------------------------------------------------------------------------- helpers
+def decimation_indices(
+    t: np.ndarray, rate_hz: float | None = None, *, max_points: int | None = None
+) -> np.ndarray:
+    """Indices of samples at most ``rate_hz`` apart in time and/or at most ``max_points``.
+
+    Always keeps the first and the last sample.
+    """
+    n = len(t)
+    if n == 0:
+        return np.zeros(0, dtype=int)
+    step = 1
+    if rate_hz is not None and n > 1:
+        dt = max(float(t[-1] - t[0]) / (n - 1), 1e-12)
+        step = max(step, int(np.floor(1.0 / (rate_hz * dt) + 1e-9)))
+    if max_points is not None and n > max_points:
+        step = max(step, int(np.ceil(n / max_points)))
+    idx = np.arange(0, n, step)
+    if idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    return idx
+
+
+def quaternion_matrices(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of quaternions (..., 4) in (x, y, z, w) order."""
+    q = np.asarray(q, dtype=float)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q / np.where(norm > 0, norm, 1.0), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def rpy(q: np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw angles (..., 3) [rad] of quaternions (..., 4) (x, y, z, w), eq. (3.45).
+
+    R = Rz(yaw) Ry(pitch) Rx(roll); unwrapped along the first axis so that plots are
+    continuous.
+    """
+    R = quaternion_matrices(q)
+    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    pitch = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    out = np.stack([roll, pitch, yaw], axis=-1)
+    return np.unwrap(out, axis=0) if out.ndim > 1 and len(out) > 1 else out
+
+
+def atomic_write(path: Path, data: bytes | str) -> None:
+    """Write ``data`` to ``path`` under a temporary name in the same folder, then rename."""
+    path = Path(path)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

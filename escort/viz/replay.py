@@ -1,0 +1,193 @@
+"""The data of the report's 3-D replay: a run decimated to a display rate, packed compactly.
+
+:func:`replay_payload` returns ``(meta, blob)``: ``meta`` is JSON-ready (scene, robots,
+obstacle render items, array directory) and ``blob`` holds every per-frame array as
+little-endian float32 (meshes' faces as uint32), concatenated, then byte-shuffled (all
+first bytes of the floats, then all second bytes, ...) and deflated. The page inflates it
+with the browser's own ``DecompressionStream`` and un-shuffles it: a 60 s run at 1 kHz
+becomes 1800 frames at 30 Hz and about a megabyte.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+
+import numpy as np
+
+from escort.viz.data import RunData, decimation_indices
+from escort.viz.shapes import render_items, shape_bound
+
+__all__ = ["DISPLAY_RATE_HZ", "MAX_FRAMES", "MAX_LINES", "replay_payload"]
+
+#: Frames per simulated second in the replay.
+DISPLAY_RATE_HZ = 30.0
+#: Upper bound on replay frames (long runs get a lower display rate).
+MAX_FRAMES = 3600
+#: Closest-point lines drawn at most (the pairs that come closest during the run).
+MAX_LINES = 24
+
+
+class _Packer:
+    """Concatenates arrays into one buffer and records where each one is."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.offset = 0
+        self.directory: dict[str, dict] = {}
+
+    def add(self, name: str, array: np.ndarray, dtype: str = "f32") -> None:
+        np_dtype = {"f32": "<f4", "u32": "<u4"}[dtype]
+        arr = np.ascontiguousarray(np.asarray(array), dtype=np_dtype)
+        raw = arr.tobytes()
+        self.directory[name] = {
+            "offset": self.offset,
+            "length": int(arr.size),
+            "shape": list(arr.shape),
+            "dtype": dtype,
+        }
+        self.parts.append(raw)
+        self.offset += len(raw)
+
+    def blob(self) -> bytes:
+        raw = np.frombuffer(b"".join(self.parts), dtype=np.uint8)
+        shuffled = raw.reshape(-1, 4).T.copy().tobytes() if raw.size else b""
+        return zlib.compress(shuffled, 6)
+
+
+def _pose7(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    return np.concatenate([pos, quat], axis=-1)
+
+
+def _scene_bounds(run: RunData, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pts = []
+    for key in ("follower_capsules", "leader_capsules"):
+        if run.has(key):
+            pts.append(run.log[key][idx].reshape(-1, 3))
+    for key in ("reference_position", "follower_position"):
+        if run.has(key):
+            pts.append(run.log[key][idx])
+    pos = run.log["obstacle_position"][idx] if run.has("obstacle_position") else None
+    for j, o in enumerate(run.obstacles):
+        c, r = shape_bound(o.get("shape", {}))
+        if math.isfinite(r) and r < 10.0 and pos is not None and j < pos.shape[1]:
+            pts.append(pos[:, j] + c - r)
+            pts.append(pos[:, j] + c + r)
+    allp = np.concatenate(pts) if pts else np.zeros((1, 3))
+    return allp.min(axis=0), allp.max(axis=0)
+
+
+def _selected_pairs(run: RunData, rho0: float) -> list[tuple[int, int]]:
+    """The follower-capsule/obstacle pairs whose closest-point line the replay draws."""
+    c = run.log["clearance"]  # (T, Kf, P)
+    closest = c.min(axis=0)  # (Kf, P)
+    order = np.argsort(closest, axis=None)
+    pairs = []
+    for flat in order[:MAX_LINES]:
+        k, p = np.unravel_index(flat, closest.shape)
+        if closest[k, p] < 2.0 * rho0:
+            pairs.append((int(k), int(p)))
+    return pairs
+
+
+def replay_payload(
+    run: RunData, *, rate_hz: float = DISPLAY_RATE_HZ, resolution: int = 40
+) -> tuple[dict, bytes]:
+    """Frames of ``run`` at ``rate_hz`` (at most :data:`MAX_FRAMES`) for the page.
+
+    Returns the JSON-ready ``meta`` and the deflated, byte-shuffled float32 ``blob``.
+    """
+    t = run.t
+    idx = decimation_indices(t, rate_hz, max_points=MAX_FRAMES)
+    pk = _Packer()
+    pk.add("t", t[idx])
+    robots = {}
+    for role in ("follower", "leader"):
+        key = f"{role}_capsules"
+        if not run.has(key):
+            continue
+        caps = run.log[key][idx]
+        pk.add(f"{role}_capsules", caps)
+        scene = run.robot_scene(role)
+        radii = scene.get("capsule_radii") or [0.05] * caps.shape[1]
+        names = scene.get("capsule_names") or [f"capsule {k}" for k in range(caps.shape[1])]
+        robots[role] = {
+            "kind": scene.get("kind", role),
+            "radii": [float(r) for r in radii],
+            "names": [str(n) for n in names],
+            "lengths": np.linalg.norm(caps[0, :, 1] - caps[0, :, 0], axis=-1).tolist(),
+        }
+    for role in ("reference", "follower", "leader"):
+        if run.has(f"{role}_position", f"{role}_quaternion"):
+            pose = _pose7(run.log[f"{role}_position"][idx], run.log[f"{role}_quaternion"][idx])
+            pk.add(f"{role}_pose", pose)
+
+    # Obstacles: static poses in meta, moving ones per frame.
+    obstacles = []
+    pos = run.log["obstacle_position"] if run.has("obstacle_position") else None
+    quat = run.log["obstacle_quaternion"] if run.has("obstacle_quaternion") else None
+    for j, o in enumerate(run.obstacles):
+        spec = o.get("shape", {})
+        items = render_items(spec, resolution=resolution)
+        entry = {
+            "name": str(o.get("name", f"obstacle {j}")),
+            "kind": spec.get("kind", "?"),
+            "items": [],
+            "moving": False,
+        }
+        for m, item in enumerate(items):
+            item = dict(item)
+            if item["type"] == "mesh":
+                pk.add(f"mesh{j}_{m}_v", item.pop("vertices"))
+                pk.add(f"mesh{j}_{m}_f", item.pop("faces"), "u32")
+                item["mesh"] = f"mesh{j}_{m}"
+            entry["items"].append(item)
+        if pos is not None and quat is not None and j < pos.shape[1]:
+            p, q = pos[idx, j], quat[idx, j]
+            if np.ptp(p, axis=0).max() > 1e-9 or np.ptp(q, axis=0).max() > 1e-9:
+                entry["moving"] = True
+                pk.add(f"obstacle{j}_pose", _pose7(p, q))
+            entry["pose"] = _pose7(p[0], q[0]).tolist()
+        else:
+            entry["pose"] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        obstacles.append(entry)
+
+    # Closest-point lines and per-frame readouts.
+    rho0 = run.rho0 or 0.3
+    lines = []
+    if run.has_avoidance and run.has("closest_robot_point", "closest_obstacle_point"):
+        pairs = _selected_pairs(run, rho0)
+        if pairs:
+            ks, ps = np.array(pairs).T
+            c = run.log["clearance"][idx]
+            pk.add("line_distance", c[:, ks, ps])
+            pk.add("line_robot", run.log["closest_robot_point"][idx][:, ks, ps])
+            pk.add("line_obstacle", run.log["closest_obstacle_point"][idx][:, ks, ps])
+            names = run.pair_names()
+            fnames = robots.get("follower", {}).get("names", [])
+            lines = [
+                {"capsule": fnames[k] if k < len(fnames) else str(k), "obstacle": names[p]}
+                for k, p in pairs
+            ]
+        pk.add("min_clearance", run.log["clearance"][idx].min(axis=(1, 2)))
+    if run.has("position_error"):
+        pk.add("error_norm", np.linalg.norm(run.log["position_error"][idx], axis=1))
+
+    lo, hi = _scene_bounds(run, idx)
+    meta = {
+        "scenario": run.name,
+        "planar": run.planar,
+        "frames": len(idx),
+        "rate_hz": float(rate_hz)
+        if len(idx) < 2
+        else float((len(idx) - 1) / max(float(t[idx[-1]] - t[idx[0]]), 1e-9)),
+        "duration": float(t[-1] - t[0]) if len(t) else 0.0,
+        "rho0": rho0,
+        "bounds": [lo.tolist(), hi.tolist()],
+        "robots": robots,
+        "obstacles": obstacles,
+        "lines": lines,
+        "arrays": pk.directory,
+        "encoding": "deflate+shuffle4",
+    }
+    return meta, pk.blob()

@@ -1,0 +1,208 @@
+"""Run figures and the standalone geometry / 1-D figures."""
+
+from __future__ import annotations
+
+import shutil
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from escort.viz.data import decimation_indices, load_run, rpy
+from escort.viz.figures import (
+    RUN_FIGURES,
+    _envelope,
+    _spans,
+    implicit_contour_figure,
+    implicit_surface_figure,
+    save_figure,
+    scalar_response_figure,
+    write_run_figures,
+)
+
+ALWAYS = {"overview", "position", "orientation", "errors", "det_j", "torques", "path_projections"}
+AVOIDANCE = {"clearance", "repulsive_force"}
+
+
+def _check_files(infos):
+    for info in infos:
+        assert [f.suffix for f in info.files] == [".png", ".svg"]
+        with Image.open(info.png) as im:
+            w, h = im.size
+            assert 500 < w < 1200, (info.name, im.size)
+            assert 250 < h < 1300, (info.name, im.size)
+            pixels = np.asarray(im.convert("L"), dtype=float)
+            assert pixels.std() > 5, f"{info.name} looks blank"
+        root = ET.parse(info.svg).getroot()
+        assert root.tag.endswith("svg")
+
+
+def _written(run) -> list:
+    from escort.viz.report import _existing_figures
+
+    return _existing_figures(load_run(run))
+
+
+def test_3d_run_figures(run3d, reports):
+    infos = _written(run3d)
+    names = [i.name for i in infos]
+    assert set(names) == ALWAYS | AVOIDANCE | {"path_3d", "control_time"}
+    # report order is the registry's
+    order = [s.name for s in RUN_FIGURES]
+    assert names == sorted(names, key=order.index)
+    _check_files(infos)
+    for info in infos:
+        assert info.caption
+        assert info.title
+
+
+def test_planar_run_has_snapshots_and_no_3d_path(run_planar, reports):
+    infos = _written(run_planar)
+    names = {i.name for i in infos}
+    assert "planar_snapshots" in names
+    assert "path_3d" not in names
+    assert AVOIDANCE <= names
+    _check_files([i for i in infos if i.name == "planar_snapshots"])
+
+
+def test_figures_skip_what_the_log_lacks(run_free, reports):
+    infos = _written(run_free)
+    names = {i.name for i in infos}
+    assert not (names & AVOIDANCE)
+    assert "planar_snapshots" not in names
+    assert ALWAYS <= names
+    _check_files(infos)
+
+
+def test_figures_survive_a_minimal_log(run_free, tmp_path):
+    """Only t and the follower's position: the figures needing more are skipped quietly."""
+    with np.load(run_free / "log.npz") as log:
+        keep = {k: log[k] for k in ("t", "follower_position", "reference_position")}
+    run = tmp_path / "run"
+    run.mkdir()
+    np.savez(run / "log.npz", **keep)
+    names = {i.name for i in write_run_figures(run)}
+    assert names == {"overview", "position", "path_3d", "path_projections"}
+
+
+def test_figures_are_fast_and_reproducible(run3d, reports, tmp_path):
+    _, seconds = reports["3d"]
+    assert seconds < 20.0, f"the report of a 3 s run took {seconds:.1f} s"
+    write_run_figures(run3d, tmp_path, names=["overview", "clearance"])
+    for name in ("overview.png", "overview.svg", "clearance.svg"):
+        assert (tmp_path / name).read_bytes() == (run3d / "figures" / name).read_bytes()
+
+
+def test_no_temporary_files_left(run3d, tmp_path):
+    write_run_figures(run3d, tmp_path, names=["overview"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["overview.png", "overview.svg"]
+
+
+def test_envelope_keeps_extremes():
+    t = np.linspace(0, 20, 20001)
+    y = np.sin(t)
+    y[12345] = -7.0  # a one-sample spike
+    tt, yy = _envelope(t, y, 1000)
+    assert len(tt) <= 1000 + 40
+    assert yy.min() == -7.0
+    assert yy.max() == y.max()
+    assert tt[0] == t[0]
+    assert tt[-1] == t[-1]
+    assert np.all(np.diff(tt) >= 0)
+
+
+def test_spans_and_decimation_indices():
+    t = np.arange(10) * 0.1
+    m = np.array([0, 1, 1, 0, 0, 1, 0, 0, 1, 1], dtype=bool)
+    spans = _spans(t, m)
+    np.testing.assert_allclose(spans, [(0.1, 0.3), (0.5, 0.6), (0.8, 0.9)])
+    t = np.arange(0, 60001) * 1e-3
+    idx = decimation_indices(t, 30.0)
+    assert idx[0] == 0
+    assert idx[-1] == 60000
+    assert np.allclose(np.diff(t[idx])[:-1], 0.033)
+    assert len(decimation_indices(t, 30.0, max_points=500)) <= 501
+
+
+def test_rpy_of_known_rotations():
+    from escort.viz.data import quaternion_matrices
+
+    q = np.array([[0.0, 0.0, np.sin(0.3), np.cos(0.3)], [np.sin(0.2), 0.0, 0.0, np.cos(0.2)]])
+    np.testing.assert_allclose(rpy(q[:1])[0], [0.0, 0.0, 0.6], atol=1e-12)
+    np.testing.assert_allclose(rpy(q[1:])[0], [0.4, 0.0, 0.0], atol=1e-12)
+    R = quaternion_matrices(q)
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), (2, 3, 3)), atol=1e-12
+    )
+
+
+# ------------------------------------------------------------------ standalone figures
+def _cube(P):
+    """Example 1 of section 4.1: Z1(|x| - 1/2, |y| - 1/2) = |x| + |y| + ||x| - |y|| - 1."""
+    x, y = np.abs(P[..., 0]), np.abs(P[..., 1])
+    return x + y + np.abs(x - y) - 1.0
+
+
+def _cross(P):
+    """Example 2: the strange cross (figure 4.3), R-function union and intersection."""
+    x, y = P[..., 0], P[..., 1]
+
+    def z1(a, b):
+        return a + b + np.abs(a - b)
+
+    def z2(a, b):
+        return a + b - np.abs(a - b)
+
+    z = z2(z1(np.abs(x) - 2, np.abs(y) - 0.5), z1(np.abs(x) - 0.5, np.abs(y) - 2))
+    for cx, cy in ((2, 0), (-2, 0), (0, 2), (0, -2)):
+        z = z2(z, (x - cx) ** 2 + (y - cy) ** 2 - 1)
+    return z
+
+
+def test_geometry_example_figures(tmp_path):
+    figs = {
+        "fig4_1": implicit_contour_figure(_cube, title="A cube in R^2 (figure 4.1)"),
+        "fig4_2": implicit_surface_figure(_cube, title="Z1 (figure 4.2)"),
+        "fig4_3": implicit_contour_figure(
+            _cross, (-3.5, 3.5), (-3.5, 3.5), levels=4, title="A strange cross (figure 4.3)"
+        ),
+        "fig4_9": implicit_surface_figure(
+            _cube, transform=np.square, zlabel="Z^2", title="Z^2 (figure 4.9)"
+        ),
+    }
+    for name, fig in figs.items():
+        png, svg = save_figure(fig, tmp_path, name)
+        assert png.stat().st_size > 5000
+        assert svg.stat().st_size > 5000
+
+
+def test_geometry_figures_take_escort_shapes(tmp_path):
+    geometry = pytest.importorskip("escort.geometry.shapes")
+    box = geometry.Box(center=(0.0, 0.0), half_extents=(0.5, 0.5))
+    fig = implicit_contour_figure(box, title="Box from escort.geometry")
+    (png,) = save_figure(fig, tmp_path, "box", ("png",))
+    assert png.is_file()
+
+
+def test_scalar_response_figure(tmp_path):
+    t = np.linspace(0, 5, 5001)
+    fig = scalar_response_figure(
+        t,
+        {"distance (5.1)": 0.9 * (1 - np.exp(-2 * t)), "time to collision (5.4)": 1 - np.exp(-t)},
+        obstacle=1.0,
+        reference=1.5,
+    )
+    (svg,) = save_figure(fig, tmp_path, "fig6_5", ("svg",))
+    text = svg.read_text()
+    assert "time to collision (5.4)" in text
+    assert "obstacle" in text
+
+
+def test_write_run_figures_accepts_a_path_and_a_run(run3d, tmp_path):
+    a = write_run_figures(load_run(run3d), tmp_path / "a", names=["det_j"], formats=("png",))
+    copy = tmp_path / "copy"
+    shutil.copytree(run3d, copy, ignore=shutil.ignore_patterns("figures", "report.html"))
+    b = write_run_figures(copy, names=["det_j"], formats=("png",))
+    assert a[0].png.read_bytes() == b[0].png.read_bytes()
+    assert b[0].png.parent == copy / "figures"
