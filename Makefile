@@ -20,7 +20,7 @@ $(VENV)/.test-installed: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.base-installed
 
 demo: $(VENV)/.base-installed
-	$(BIN)/escort info
+	$(BIN)/escort run
 
 test: $(VENV)/.test-installed
 	$(BIN)/ruff check .
@@ -29,6 +29,7 @@ test: $(VENV)/.test-installed
 
 bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/robot_bench.py
+	$(BIN)/python benchmarks/step_bench.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

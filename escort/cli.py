@@ -9,12 +9,13 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from escort.errors import EscortError
+from escort.errors import EscortError, ScenarioError
 
 
 def _fmt_deg(values: np.ndarray) -> str:
@@ -55,6 +56,90 @@ def cmd_info(args: argparse.Namespace, console: Console) -> int:
     return 0
 
 
+FLAGSHIP = "7.1-no-obstacles"
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Shipped scenario files by stem (scenarios/thesis first, then scenarios/examples)."""
+    from escort.sim.scenario import SCENARIO_ROOT
+
+    found: dict[str, Path] = {}
+    for folder in ("thesis", "examples"):
+        for path in sorted((SCENARIO_ROOT / folder).glob("*.toml")):
+            found.setdefault(path.stem, path)
+    return found
+
+
+def resolve_scenario(name: str | None) -> Path:
+    """A scenario path from a file path or a shipped scenario's name (default: flagship)."""
+    name = name or FLAGSHIP
+    path = Path(name)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"{path}: no such scenario file")
+        return path
+    shipped = shipped_scenarios()
+    if name in shipped:
+        return shipped[name]
+    raise ScenarioError(f"no scenario file or shipped scenario named {name!r} (see 'escort list')")
+
+
+def cmd_list(args: argparse.Namespace, console: Console) -> int:
+    """List the shipped scenarios with one-line descriptions."""
+    from escort.sim.scenario import load_scenario
+
+    table = Table(title="Shipped scenarios")
+    table.add_column("name")
+    table.add_column("description")
+    for name, path in shipped_scenarios().items():
+        description = load_scenario(path).description
+        first = description.split(". ")[0].replace("\n", " ").strip()
+        table.add_row(name + (" (flagship)" if name == FLAGSHIP else ""), first)
+    console.print(table)
+    return 0
+
+
+def _summary_table(summary: dict) -> Table:
+    table = Table(title=f"summary: {summary['scenario']}", show_header=False)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, value in summary.items():
+        if key in ("scenario", "stop_reason"):
+            continue
+        if isinstance(value, dict):
+            value = ", ".join(f"{k} {v:.4g}" for k, v in value.items())
+        elif isinstance(value, float):
+            value = f"{value:.6g}"
+        table.add_row(key, str(value))
+    return table
+
+
+def cmd_run(args: argparse.Namespace, console: Console) -> int:
+    """Simulate a scenario and write its run directory (log, summary, report)."""
+    from escort.sim.runner import run
+    from escort.sim.scenario import load_scenario
+
+    path = resolve_scenario(args.scenario)
+    scenario = load_scenario(path)
+    if not args.quiet:
+        console.print(f"running [bold]{scenario.name}[/] ({path})", highlight=False)
+    result = run(
+        scenario,
+        out_dir=args.out,
+        duration=args.duration,
+        seed=args.seed,
+        quiet=args.quiet,
+        console=Console(stderr=True),
+    )
+    if not args.quiet:
+        console.print(_summary_table(result.summary))
+        console.print(f"run directory: {result.run_dir}", highlight=False)
+    if result.stop_reason:
+        print(f"escort: stopped: {result.stop_reason}", file=sys.stderr)
+        return 130 if result.stop_reason.startswith("interrupted") else 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from escort import __version__
 
@@ -72,6 +157,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="random configurations used to estimate each robot's reach (default 5000)",
     )
     info.set_defaults(handler=cmd_info)
+
+    run = sub.add_parser(
+        "run",
+        help="simulate a scenario and write its run directory",
+        description=cmd_run.__doc__ + f" With no SCENARIO, runs the flagship ({FLAGSHIP}).",
+    )
+    run.add_argument(
+        "scenario", nargs="?", help="a scenario file or a shipped scenario's name (escort list)"
+    )
+    run.add_argument("--out", type=Path, help="run directory (default runs/<scenario-stem>/)")
+    run.add_argument("--duration", type=float, help="override [scenario] duration [s]")
+    run.add_argument("--seed", type=int, help="override [scenario] seed")
+    run.add_argument("--no-report", action="store_true", help="do not write the report")
+    run.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    run.set_defaults(handler=cmd_run)
+
+    lst = sub.add_parser("list", help="list the shipped scenarios", description=cmd_list.__doc__)
+    lst.set_defaults(handler=cmd_list)
     return parser
 
 
@@ -85,7 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args, console) or 0)
     except EscortError as exc:
-        Console(stderr=True).print(f"[bold red]escort:[/] {exc}", highlight=False)
+        # plain print: no wrapping, so the message stays on its one or two lines
+        print(f"escort: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -148,6 +148,7 @@ class Robot:
                 if j > 0:
                     self.capsule_support[k, self.model.joints[j].idx_v] = True
         self.self_collision_pairs = tuple((int(a), int(b)) for a, b in self_collision_pairs)
+        self.ik_seed = 0  # seed of the numerical IK's random restarts
         self._zero = np.zeros(self.nq)
 
     # ---- one-off queries ---------------------------------------------------------------
@@ -247,13 +248,19 @@ class Robot:
 
     # ---- the snapshot -------------------------------------------------------------------
 
-    def kinematics(self, q: np.ndarray, dq: np.ndarray, *, gravity: bool = False) -> Kinematics:
-        """Evaluate a state once: see :class:`Kinematics`. ``gravity`` adds G(q) alone."""
+    def kinematics(
+        self, q: np.ndarray, dq: np.ndarray, *, gravity: bool = False, dynamics: bool = True
+    ) -> Kinematics:
+        """Evaluate a state once: see :class:`Kinematics`.
+
+        ``gravity`` adds G(q) alone; ``dynamics=False`` skips M and C dq + G (``None``), for
+        robots whose controller does not need them (the leader's joint PD).
+        """
         m, d = self.model, self.data
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
-        M = pin.crba(m, d, q)
-        h = pin.nonLinearEffects(m, d, q, dq)
+        M = pin.crba(m, d, q) if dynamics else None
+        h = pin.nonLinearEffects(m, d, q, dq) if dynamics else None
         G = pin.computeGeneralizedGravity(m, d, q) if gravity else None
         pin.forwardKinematics(m, d, q, dq, self._zero)
         pin.computeJointJacobians(m, d)
@@ -299,7 +306,7 @@ class Robot:
         if self._ik is not None:
             solutions = self._ik(self, T, q_near)
         else:
-            solutions = numerical_ik(self, T, q_near)
+            solutions = numerical_ik(self, T, q_near, seed=self.ik_seed)
         if not solutions:
             return []
         Q = np.array([s.q for s in solutions])  # (k, nq)
@@ -388,7 +395,8 @@ class Kinematics:
     - ``J`` (6, nq): geometric Jacobian of the end-effector frame, rows [v; omega] (3.30);
     - ``v`` (6,): end-effector twist J dq [m/s; rad/s];
     - ``jdot_dq`` (6,): Jdot dq, the end-effector acceleration when ddq = 0 (5.8);
-    - ``M`` (nq, nq): joint-space inertia (3.38); ``h`` (nq,): C(q, dq) dq + G(q);
+    - ``M`` (nq, nq): joint-space inertia (3.38); ``h`` (nq,): C(q, dq) dq + G(q)
+      (both ``None`` when evaluated with ``dynamics=False``);
     - ``G`` (nq,) or ``None``: gravity alone, when asked for;
     - ``capsules`` (K, 2, 3): capsule segment end points [m];
     - ``joint_jacobians`` (6, nq): pinocchio's world-frame joint Jacobian (spatial velocity
@@ -402,8 +410,8 @@ class Kinematics:
     J: np.ndarray
     v: np.ndarray
     jdot_dq: np.ndarray
-    M: np.ndarray
-    h: np.ndarray
+    M: np.ndarray | None
+    h: np.ndarray | None
     G: np.ndarray | None
     capsules: np.ndarray
     joint_jacobians: np.ndarray

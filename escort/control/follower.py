@@ -1,0 +1,140 @@
+"""The follower's task-space synchronization controller (5.5)-(5.11), (5.13)-(5.18), (6.20).
+
+Feedback linearization with resolved acceleration: with U the commanded tool acceleration
+[xddot; omegadot] (world axes),
+
+    ddq = J^# (U - Jdot dq),        u = M(q) ddq + C(q, dq) dq + G(q)
+
+(eq. 5.5 with C dq, not G dq; eq. 6.20 with M, not M^-1: docs/errata.md), where J^# is the
+damped least-squares inverse J^T (J J^T + k^2 I)^-1 of chapter 7. escort reads the thesis's
+"damping constant 1e-3" as the damping factor k of that inverse (its usual definition), so
+k^2 = 1e-6 is added to J J^T: the inverse differs from J^-1 only where a singular value of J
+falls towards k. (Adding 1e-3 itself would cost ~1 mm of tracking near the singular
+passages of scenario 7.1.) The position loop is the PD (5.11) with scalar gains,
+
+    U_p = xddot_d - kp (x - x_d) - kd (xdot - xdot_d),
+
+and the orientation loop (section 5.7.1) gives Phi_e'' = -kdo Phi_e' - kpo Phi_e for the
+roll-pitch-yaw error of R^T R_d. The gains are scalars, as section 6.2 requires for the
+projected-error result (a scalar gain commutes with every projection S(n)).
+
+Planar robots use the position rows only (J is 2x2, U = U_p[:2]).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+
+from escort.control.orientation import OrientationError, orientation_command
+from escort.control.reference import MovingFrame
+from escort.errors import ScenarioError
+from escort.robot.model import Kinematics
+
+
+class ControlOutput(NamedTuple):
+    """What a follower controller computed in one step.
+
+    ``tau`` (nq,) [N m] joint torques; ``ddq`` (nq,) commanded joint accelerations;
+    ``U`` (6,) or (2,) commanded task acceleration; ``position_error`` (3,) e = x - x_d [m];
+    ``orientation`` the :class:`OrientationError` (``None`` for planar robots).
+    """
+
+    tau: np.ndarray
+    ddq: np.ndarray
+    U: np.ndarray
+    position_error: np.ndarray
+    orientation: OrientationError | None
+
+
+class FollowerController(ABC):
+    """A follower controller: state snapshot + reference -> joint torques."""
+
+    @abstractmethod
+    def command(self, kin: Kinematics, ref: MovingFrame) -> ControlOutput:
+        """Joint torques for the evaluated state ``kin`` and the reference ``ref``."""
+
+
+def positive(name: str, value: float) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise ScenarioError(f"controller gain {name} must be positive and finite, got {value}")
+    return value
+
+
+def damped_solve(J: np.ndarray, b: np.ndarray, damping_identity: np.ndarray) -> np.ndarray:
+    """J^T (J J^T + k^2 I)^-1 b: the damped inverse of chapter 7 applied to b.
+
+    ``damping_identity`` is k^2 I of J's row count.
+    """
+    return J.T @ np.linalg.solve(J @ J.T + damping_identity, b)
+
+
+class TaskSpaceController(FollowerController):
+    """Resolved-acceleration tracking of the reference pose (sections 5.6-5.7, 6.3).
+
+    ``kp`` [1/s^2], ``kd`` [1/s] position gains; ``kpo`` [1/s^2], ``kdo`` [1/s] orientation
+    gains (all scalars, section 6.2); ``damping`` the damping factor k of the damped
+    inverse (k^2 is added to J J^T).
+    """
+
+    def __init__(
+        self,
+        kp: float,
+        kd: float,
+        kpo: float,
+        kdo: float,
+        *,
+        damping: float = 1e-3,
+        planar: bool = False,
+    ) -> None:
+        self.kp = positive("kp", kp)
+        self.kd = positive("kd", kd)
+        self.kpo = positive("kpo", kpo)
+        self.kdo = positive("kdo", kdo)
+        if not np.isfinite(damping) or damping < 0:
+            raise ScenarioError(f"damping must be >= 0, got {damping}")
+        self.damping = float(damping)
+        self.planar = planar
+        self._damping_identity = self.damping**2 * np.eye(2 if planar else 6)
+
+    def position_command(self, kin: Kinematics, ref: MovingFrame) -> tuple[np.ndarray, np.ndarray]:
+        """(U_p, e): the PD position command (5.11) and the error e = x - x_d."""
+        e = kin.x - ref.x
+        de = kin.v[:3] - ref.v
+        return ref.a - self.kp * e - self.kd * de, e
+
+    def command(
+        self,
+        kin: Kinematics,
+        ref: MovingFrame,
+        extra_position: np.ndarray | None = None,
+        extra_orientation: np.ndarray | None = None,
+    ) -> ControlOutput:
+        """Torques (6.20) for the reference, plus optional additive task accelerations.
+
+        ``extra_position`` (3,) is added to U_p (the repulsion W_p + gamma of chapter 6);
+        ``extra_orientation`` (3,) is added to the orientation loop inside R B (.) as in
+        (6.91): U_o += R B(Phi_e) extra_orientation.
+        """
+        U_p, e = self.position_command(kin, ref)
+        if extra_position is not None:
+            U_p = U_p + extra_position
+        if self.planar:
+            J = kin.J[:2]
+            U = U_p[:2]
+            rhs = U - kin.jdot_dq[:2]
+            orientation = None
+        else:
+            J = kin.J
+            orientation = OrientationError(kin.R, kin.v[3:], ref.R, ref.omega)
+            U_o = orientation_command(
+                orientation, ref.domega, self.kpo, self.kdo, extra=extra_orientation
+            )
+            U = np.concatenate([U_p, U_o])
+            rhs = U - kin.jdot_dq
+        ddq = damped_solve(J, rhs, self._damping_identity)
+        tau = kin.M @ ddq + kin.h
+        return ControlOutput(tau, ddq, U, e, orientation)

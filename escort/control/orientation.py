@@ -1,0 +1,172 @@
+"""Roll-pitch-yaw orientation error and its kinematics (3.44)-(3.46), (5.13)-(5.18), (6.22)-(6.28).
+
+Roll-pitch-yaw angles Phi = (phi, theta, psi) are the ZYX Euler angles of eq. (3.44):
+R = Rot_z(phi) Rot_y(theta) Rot_x(psi). The orientation error is the roll-pitch-yaw of
+R_e = R^T R_d (5.13), the rotation from the tool frame to the desired frame in tool axes,
+which is singular only for a pitch *error* of +-90 degrees (not for a desired pitch of 90).
+
+With world angular velocities omega = J_omega dq and omega_d, eq. (5.14) reads
+omega_e = omega_d - omega = R B(Phi_e) Phi_e', because d/dt R_e = [R^T omega_e]x R_e.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from escort.errors import SimulationError
+from escort.vec3 import cross3
+
+#: |cos(theta_e)| below this is the representation singularity of B (pitch error 90 deg).
+B_SINGULAR = 1e-9
+
+
+def rpy(R: np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw (phi, theta, psi) [rad] of a rotation matrix, eq. (3.45)."""
+    phi = math.atan2(R[1, 0], R[0, 0])
+    c, s = math.cos(phi), math.sin(phi)
+    theta = math.atan2(-R[2, 0], c * R[0, 0] + s * R[1, 0])
+    psi = math.atan2(R[2, 1], R[2, 2])
+    return np.array([phi, theta, psi])
+
+
+def rpy_matrix(Phi: np.ndarray) -> np.ndarray:
+    """Rot_z(phi) Rot_y(theta) Rot_x(psi), eq. (3.44)."""
+    phi, theta, psi = Phi
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array(
+        [
+            [cf * ct, cf * st * sp - sf * cp, cf * st * cp + sf * sp],
+            [sf * ct, sf * st * sp + cf * cp, sf * st * cp - cf * sp],
+            [-st, ct * sp, ct * cp],
+        ]
+    )
+
+
+def B_matrix(Phi: np.ndarray) -> np.ndarray:
+    """B(Phi) with omega = B(Phi) Phi' for R = R(Phi), eq. (3.46)/(6.25)."""
+    phi, theta = Phi[0], Phi[1]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    return np.array([[0.0, -sf, cf * ct], [0.0, cf, sf * ct], [1.0, 0.0, -st]])
+
+
+def B_inverse(Phi: np.ndarray) -> np.ndarray:
+    """B(Phi)^-1 in closed form; raises :class:`SimulationError` at cos(theta) = 0."""
+    phi, theta = Phi[0], Phi[1]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    if abs(ct) < B_SINGULAR:
+        raise SimulationError(
+            "orientation error at the roll-pitch-yaw singularity (pitch error of 90 deg): "
+            "B(Phi_e) is not invertible (5.14)"
+        )
+    return np.array([[cf * st / ct, sf * st / ct, 1.0], [-sf, cf, 0.0], [cf / ct, sf / ct, 0.0]])
+
+
+def B_dot(Phi: np.ndarray, Phi_dot: np.ndarray) -> np.ndarray:
+    """d/dt B(Phi) along Phi', eq. (6.27)."""
+    phi, theta = Phi[0], Phi[1]
+    dphi, dtheta = Phi_dot[0], Phi_dot[1]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    return np.array(
+        [
+            [0.0, -dphi * cf, -dphi * ct * sf - dtheta * cf * st],
+            [0.0, -dphi * sf, dphi * cf * ct - dtheta * sf * st],
+            [0.0, 0.0, -dtheta * ct],
+        ]
+    )
+
+
+def geodesic_angle(R_e: np.ndarray) -> float:
+    """Rotation angle [rad] of R_e (the geodesic distance between R and R_d)."""
+    c = 0.5 * (R_e[0, 0] + R_e[1, 1] + R_e[2, 2] - 1.0)
+    return math.acos(min(1.0, max(-1.0, c)))
+
+
+class OrientationError:
+    """Phi_e, Phi_e' and the orientation loop's command at one instant (5.13)-(5.18).
+
+    ``R``, ``omega``: tool orientation and world angular velocity; ``R_d``, ``omega_d``: the
+    reference's. Fields: ``Phi`` (3,) = rpy(R^T R_d) (5.13); ``Phi_dot`` (3,)
+    = B^-1(Phi_e) R^T (omega_d - omega) (6.28); ``omega_e`` = omega_d - omega (5.14);
+    ``angle`` the geodesic error angle [rad]. The 3x3 algebra runs on Python floats (it is
+    on the control loop's hot path); :func:`B_matrix`, :func:`B_inverse` and :func:`B_dot`
+    are the same formulas as arrays.
+    """
+
+    __slots__ = ("Phi", "Phi_dot", "R", "_B", "_Bdot_Phidot", "angle", "omega", "omega_e")
+
+    def __init__(self, R: np.ndarray, omega: np.ndarray, R_d: np.ndarray, omega_d: np.ndarray):
+        (r00, _r01, _r02), (r10, r11, _r12), (r20, r21, r22) = (R.T @ R_d).tolist()
+        phi = math.atan2(r10, r00)
+        cf, sf = math.cos(phi), math.sin(phi)
+        theta = math.atan2(-r20, cf * r00 + sf * r10)
+        psi = math.atan2(r21, r22)
+        ct, st = math.cos(theta), math.sin(theta)
+        if abs(ct) < B_SINGULAR:
+            raise SimulationError(
+                "orientation error at the roll-pitch-yaw singularity (pitch error of 90 deg): "
+                "B(Phi_e) is not invertible (5.14)"
+            )
+        self.angle = math.acos(min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0))))
+        omega_e = omega_d - omega
+        w0, w1, w2 = (R.T @ omega_e).tolist()  # R^T omega_e = B(Phi_e) Phi_e'
+        # Phi_e' = B^-1 R^T omega_e (6.28), B^-1 written out as in B_inverse
+        dpsi = (cf * w0 + sf * w1) / ct
+        dtheta = -sf * w0 + cf * w1
+        dphi = w2 + st * dpsi
+        # B' Phi_e' (6.27)
+        self._Bdot_Phidot = (
+            -dphi * cf * dtheta + (-dphi * ct * sf - dtheta * cf * st) * dpsi,
+            -dphi * sf * dtheta + (dphi * cf * ct - dtheta * sf * st) * dpsi,
+            -dtheta * ct * dpsi,
+        )
+        self._B = (cf, sf, ct, st)
+        self.Phi = np.array([phi, theta, psi])
+        self.Phi_dot = np.array([dphi, dtheta, dpsi])
+        self.R = R
+        self.omega = omega
+        self.omega_e = omega_e
+
+    def B_times(self, u: tuple[float, float, float]) -> tuple[float, float, float]:
+        """B(Phi_e) u for a 3-tuple u (3.46)."""
+        cf, sf, ct, st = self._B
+        return (-sf * u[1] + cf * ct * u[2], cf * u[1] + sf * ct * u[2], u[0] - st * u[2])
+
+    @property
+    def B(self) -> np.ndarray:
+        """B(Phi_e) as a (3, 3) array."""
+        return B_matrix(self.Phi)
+
+
+def orientation_command(
+    err: OrientationError,
+    domega_d: np.ndarray,
+    kpo: float,
+    kdo: float,
+    extra: np.ndarray | None = None,
+) -> np.ndarray:
+    """Commanded tool angular acceleration u_o [rad/s^2] (world axes), section 5.7.1.
+
+    u_o = omegadot_d - d/dt(R B) Phi_e' + R B (kpo Phi_e + kdo Phi_e' + extra), which with
+    omegadot = u_o gives Phi_e'' = -kdo Phi_e' - kpo Phi_e (+ extra): kpo multiplies the
+    angle error and kdo its rate (docs/errata.md: (5.16)-(5.18), (6.21) swap them).
+    d/dt(R B) Phi_e' = [omega]x R B Phi_e' + R B' Phi_e' (6.26) and R B Phi_e' = omega_e
+    (5.14), so the first part is omega x omega_e + R B' Phi_e'. ``extra`` (3,) is the
+    (6.91) term B^-1 R^T W_o + beta of the whole-robot controller.
+    """
+    p0, p1, p2 = err.Phi.tolist()
+    d0, d1, d2 = err.Phi_dot.tolist()
+    u = [kpo * p0 + kdo * d0, kpo * p1 + kdo * d1, kpo * p2 + kdo * d2]
+    if extra is not None:
+        e0, e1, e2 = extra.tolist()
+        u = [u[0] + e0, u[1] + e1, u[2] + e2]
+    b0, b1, b2 = err.B_times(u)
+    c0, c1, c2 = err._Bdot_Phidot
+    inner = np.array([b0 - c0, b1 - c1, b2 - c2])
+    return domega_d - cross3(err.omega, err.omega_e) + err.R @ inner

@@ -1,0 +1,298 @@
+"""The scenario file schema (TOML, validated with pydantic). Field docs: docs/scenarios.md.
+
+Every model forbids unknown keys and non-finite floats; kinds are tagged unions on ``kind``
+so an unknown kind is reported with the list of known ones.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
+
+from escort.control.orientation import rpy_matrix
+
+
+class Strict(BaseModel):
+    # strict: no strings or booleans where numbers go (ints are fine for floats)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
+
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec4 = Annotated[list[float], Field(min_length=4, max_length=4)]
+Gain = float | list[float]
+
+
+class PoseSpec(Strict):
+    """A pose: ``position`` [m] and an orientation as ``rpy_deg`` (3.44) or ``quaternion``."""
+
+    position: Vec3 = [0.0, 0.0, 0.0]
+    rpy_deg: Vec3 | None = None
+    quaternion: Vec4 | None = Field(default=None, description="x, y, z, w; unit norm")
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> PoseSpec:
+        if self.rpy_deg is not None and self.quaternion is not None:
+            raise ValueError("give either rpy_deg or quaternion, not both")
+        if self.quaternion is not None and abs(np.linalg.norm(self.quaternion) - 1.0) > 1e-6:
+            raise ValueError("quaternion must have unit norm")
+        return self
+
+    def matrix(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, 3] = self.position
+        if self.rpy_deg is not None:
+            T[:3, :3] = rpy_matrix(np.deg2rad(self.rpy_deg))
+        elif self.quaternion is not None:
+            x, y, z, w = self.quaternion
+            T[:3, :3] = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+                ]
+            )
+        return T
+
+
+class InitialSpec(Strict):
+    """Start configuration: exactly one of ``q`` [rad], ``q_deg`` [deg] or ``branch``.
+
+    ``branch`` (e.g. ``"elbow_up"``, ``"right/up/noflip"``) picks the IK solution of the
+    initial tool pose on that branch. ``offset_deg`` is added to the result (to start off
+    the reference).
+    """
+
+    q: list[float] | None = None
+    q_deg: list[float] | None = None
+    branch: str | None = None
+    offset_deg: list[float] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> InitialSpec:
+        given = [k for k in ("q", "q_deg", "branch") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of q, q_deg or branch")
+        return self
+
+
+# ---- leader ------------------------------------------------------------------------------
+
+
+class OrientationSpec(Strict):
+    """Tool orientation of a periodic trajectory: rpy_deg + wobble_deg sin(2 pi wobble_hz t)."""
+
+    rpy_deg: Vec3 = [0.0, 0.0, 0.0]
+    wobble_deg: Vec3 = [0.0, 0.0, 0.0]
+    wobble_hz: float = Field(default=0.0, ge=0.0)
+
+
+class WaypointsSpec(Strict):
+    kind: Literal["waypoints"]
+    times: list[float]
+    positions: list[Vec3]
+    rpy_deg: Vec3 | list[Vec3] = [0.0, 0.0, 0.0]
+
+
+class CircleSpec(Strict):
+    kind: Literal["circle"]
+    center: Vec3
+    radius: PositiveFloat
+    period: PositiveFloat
+    normal: Vec3 = [0.0, 0.0, 1.0]
+    start_angle_deg: float = 0.0
+    orientation: OrientationSpec = OrientationSpec()
+    ramp: float = Field(default=1.0, ge=0.0)
+
+
+class LissajousSpec(Strict):
+    kind: Literal["lissajous"]
+    center: Vec3
+    amplitude: Vec3
+    frequency_hz: Vec3
+    phase_deg: Vec3 = [0.0, 0.0, 0.0]
+    orientation: OrientationSpec = OrientationSpec()
+    ramp: float = Field(default=1.0, ge=0.0)
+
+
+class CsvSpec(Strict):
+    kind: Literal["csv"]
+    path: str = Field(description="relative to the scenario file")
+
+
+class StaticPoseSpec(Strict):
+    """A reference standing still at ``pose`` (for scenarios without a leader robot)."""
+
+    kind: Literal["static"]
+    pose: PoseSpec
+
+
+TrajectorySpec = Annotated[
+    WaypointsSpec | CircleSpec | LissajousSpec | CsvSpec, Field(discriminator="kind")
+]
+ReferenceTrajectorySpec = Annotated[
+    WaypointsSpec | CircleSpec | LissajousSpec | CsvSpec | StaticPoseSpec,
+    Field(discriminator="kind"),
+]
+
+
+class LeaderControllerSpec(Strict):
+    """The leader's joint PD with gravity compensation (chapter 7).
+
+    ``kp`` [N m/rad], ``kd`` [N m s/rad]: scalars or one per joint; when omitted they follow
+    from ``natural_frequency`` [rad/s] and ``damping_ratio`` (docs/scenarios.md).
+    """
+
+    kind: Literal["pd"] = "pd"
+    kp: Gain | None = None
+    kd: Gain | None = None
+    natural_frequency: PositiveFloat = 6.0
+    damping_ratio: PositiveFloat = 0.5
+
+
+class RobotSpec(Strict):
+    robot: str = Field(description="a name from escort.robots.ROBOTS")
+    base: PoseSpec = PoseSpec()
+    initial: InitialSpec
+    friction: Gain | None = Field(default=None, description="viscous, N m s/rad per joint")
+    torque_limits: Gain | None = Field(default=None, description="N m per joint")
+
+
+class LeaderSpec(RobotSpec):
+    trajectory: TrajectorySpec
+    controller: LeaderControllerSpec = LeaderControllerSpec()
+    ik_rate_hz: PositiveFloat = 200.0
+
+
+# ---- follower ----------------------------------------------------------------------------
+
+
+class TaskSpaceSpec(Strict):
+    """Task-space controller (6.20): scalar gains kp, kd (position), kpo, kdo (orientation)."""
+
+    kind: Literal["task_space"] = "task_space"
+    kp: PositiveFloat = 100.0
+    kd: PositiveFloat = 20.0
+    kpo: PositiveFloat = 100.0
+    kdo: PositiveFloat = 20.0
+    damping: float = Field(
+        default=1e-3, ge=0.0, description="damping factor k of J^T (J J^T + k^2 I)^-1"
+    )
+    gamma: bool = Field(default=False, description="the curvature feed-forward term (6.47)")
+    gamma_acceleration: bool = Field(
+        default=False, description="include the second-derivative term of gamma (6.4.1)"
+    )
+
+
+class JointSpaceSpec(Strict):
+    """The joint-space baseline of section 5.9 (5.21)/(5.23)."""
+
+    kind: Literal["joint_space"]
+    kp: PositiveFloat = 100.0
+    kd: PositiveFloat = 20.0
+    projected_reference: bool = False
+    projection_margin: float = Field(default=0.05, ge=0.0)
+
+
+FollowerControllerSpec = Annotated[TaskSpaceSpec | JointSpaceSpec, Field(discriminator="kind")]
+
+
+class FollowerSpec(RobotSpec):
+    controller: FollowerControllerSpec = TaskSpaceSpec()
+
+
+# ---- objective ---------------------------------------------------------------------------
+
+
+class MirrorSpec(Strict):
+    kind: Literal["mirror"]
+    offset: PoseSpec = PoseSpec()
+
+
+class OffsetSpec(Strict):
+    kind: Literal["offset"]
+    offset: PoseSpec
+
+
+class LookAtSpec(Strict):
+    kind: Literal["look_at"]
+    standoff: PositiveFloat
+    direction: Vec3
+    frame: Literal["world", "tool"] = "world"
+    up: Vec3 = [0.0, 0.0, 1.0]
+
+
+ObjectiveSpec = Annotated[MirrorSpec | OffsetSpec | LookAtSpec, Field(discriminator="kind")]
+
+
+# ---- obstacles and avoidance --------------------------------------------------------------
+
+
+class ObstacleSpec(Strict):
+    """One obstacle: a shape (``kind`` + parameters, its own frame) and how it moves."""
+
+    name: str | None = None
+    shape: dict[str, Any]
+    motion: dict[str, Any] = Field(default_factory=lambda: {"kind": "static"})
+
+
+class AvoidanceSpec(Strict):
+    """Repulsive fields and what they act on (chapters 5-6)."""
+
+    field: Literal["distance", "ttc"] = "distance"
+    eta: PositiveFloat = 1.0
+    rho0: PositiveFloat = 0.3
+    t0: PositiveFloat = 1.0
+    max_force: PositiveFloat | None = None
+    whole_robot: bool = False
+    leader_links: bool = False
+    self_collision: bool = False
+    joint_limits: bool = False
+    joint_limit_eta: PositiveFloat = 1.0
+    joint_limit_rho0_deg: PositiveFloat = 10.0
+    backend: Literal["estimator", "exact"] = "estimator"
+    estimator: dict[str, Any] = Field(default_factory=dict)
+
+
+# ---- the whole file ----------------------------------------------------------------------
+
+
+class RunSpec(Strict):
+    name: str | None = None
+    description: str = ""
+    duration: PositiveFloat
+    dt: PositiveFloat = 0.001
+    plant_substeps: PositiveInt = 1
+    integrator: Literal["rk4", "semi_implicit_euler"] = "rk4"
+    seed: int = 0
+
+
+class OutputSpec(Strict):
+    log_rate_hz: PositiveFloat | None = Field(
+        default=None, description="samples per second in log.npz; default every control step"
+    )
+    report: bool = True
+
+
+class ScenarioSpec(Strict):
+    scenario: RunSpec
+    leader: LeaderSpec | None = None
+    reference: ReferenceTrajectorySpec | None = None
+    follower: FollowerSpec
+    objective: ObjectiveSpec | None = None
+    obstacles: list[ObstacleSpec] = []
+    avoidance: AvoidanceSpec | None = None
+    output: OutputSpec = OutputSpec()
+
+    @model_validator(mode="after")
+    def _reference_source(self) -> ScenarioSpec:
+        if self.leader is not None and self.reference is not None:
+            raise ValueError(
+                "give either a [leader] (with an [objective]) or a [reference], not both"
+            )
+        if self.leader is None and self.reference is None:
+            raise ValueError("missing section: [leader] (with [objective]) or [reference]")
+        if self.leader is not None and self.objective is None:
+            raise ValueError("missing section: [objective] (how the follower tracks the leader)")
+        return self

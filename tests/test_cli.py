@@ -1,0 +1,97 @@
+"""The escort command line end to end (subprocesses, as a user runs it)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from escort.sim.scenario import SCENARIO_ROOT
+
+SCENARIO_71 = SCENARIO_ROOT / "thesis" / "7.1-no-obstacles.toml"
+
+
+def escort(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "escort.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("command", [[], ["info"], ["run"], ["list"]])
+def test_help_on_every_command(command):
+    result = escort(*command, "--help")
+    assert result.returncode == 0
+    assert "usage: escort" in result.stdout
+
+
+def test_run_end_to_end(tmp_path):
+    out = tmp_path / "run71"
+    result = escort("run", SCENARIO_71, "--duration", "0.3", "--out", out, "--quiet", "--no-report")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 301
+    assert summary["nan_steps"] == 0
+
+
+def test_run_by_shipped_name_into_default_directory(tmp_path):
+    result = escort("run", "7.1-no-obstacles", "--duration", "0.1", "--no-report", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "runs" / "7.1-no-obstacles" / "log.npz").is_file()
+    assert "final_position_error_m" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("[scenario]\nduration = = 1\n", "TOML syntax error"),
+        ("[scenario]\nduration = -1.0\n", "scenario.duration"),
+        (
+            SCENARIO_71.read_text().replace('kind = "mirror"', 'kind = "copy"'),
+            "unknown kind 'copy'",
+        ),
+    ],
+)
+def test_bad_scenario_exits_2_with_one_or_two_lines(tmp_path, text, expected):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    result = escort("run", path, "--quiet")
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert expected in result.stderr
+    assert str(path) in result.stderr.replace("\n", "")
+    assert 1 <= len(result.stderr.strip().splitlines()) <= 2
+
+
+def test_unknown_scenario_name_exits_2():
+    result = escort("run", "no-such-scenario")
+    assert result.returncode == 2
+    assert "escort list" in result.stderr
+
+
+def test_list_and_info():
+    listing = escort("list")
+    assert listing.returncode == 0
+    assert "7.1-no-obstacles" in listing.stdout
+    info = escort("info", "--samples", "200")
+    assert info.returncode == 0
+    for name in ("kr16", "planar_elbow", "ur5", "panda"):
+        assert name in info.stdout
+    assert "KR16 home pose" in info.stdout
+
+
+def test_run_help_mentions_the_flagship():
+    assert "7.1-no-obstacles" in escort("run", "--help").stdout.replace("\n", " ")
+
+
+def test_cli_module_is_the_console_script():
+    import tomllib
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert project["project"]["scripts"]["escort"] == "escort.cli:main"
