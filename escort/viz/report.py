@@ -20,6 +20,7 @@ import json
 import os
 import shutil
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -470,7 +471,10 @@ def screenshot_report(
         raise EscortError("screenshot_report needs playwright: pip install playwright") from exc
     out = Path(png_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    try:
+
+    def capture() -> bytes:
+        # In a thread of its own: playwright's sync API refuses to run inside an event loop
+        # (a notebook, or another playwright session of the caller's).
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=exe, args=list(CHROMIUM_ARGS))
             try:
@@ -486,9 +490,13 @@ def screenshot_report(
                         frame,
                     )
                 page.wait_for_timeout(200)
-                data = page.screenshot(full_page=full_page, type="png")
+                return page.screenshot(full_page=full_page, type="png")
             finally:
                 browser.close()
+
+    try:
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            data = pool.submit(capture).result()
     except PlaywrightError as exc:
         raise EscortError(f"screenshot of {report} failed: {exc}") from exc
     atomic_write(out, data)
