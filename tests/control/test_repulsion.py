@@ -1,0 +1,117 @@
+"""Repulsive fields (5.1), (5.4), (6.97) and the 1-D responses of section 6.6.2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from escort.control.repulsion import (
+    DistanceField,
+    JointLimitField,
+    TimeToCollisionField,
+    distance_equilibrium,
+)
+from escort.errors import ScenarioError
+
+finite = st.floats(-10, 10)
+
+
+def test_distance_field_formula_and_support():
+    f = DistanceField(eta=0.02, rho0=0.3)
+    d = np.array([0.05, 0.1, 0.2, 0.3, 0.31, 2.0])
+    expected = np.where(d <= 0.3, 0.02 * (1 / d - 1 / 0.3) / d**2, 0.0)
+    np.testing.assert_allclose(f(d, np.zeros_like(d)), expected)
+    assert f(np.array(0.3), np.array(0.0)) == 0.0  # continuous at rho0
+    F = f(np.linspace(0.01, 0.3, 50), np.zeros(50))
+    assert np.all(np.diff(F) < 0)  # grows as the obstacle nears
+
+
+@given(finite, finite)
+def test_fields_are_finite_and_non_negative_everywhere(d, d_dot):
+    for field in (DistanceField(1.0, 0.3), TimeToCollisionField(1.0, 0.5)):
+        F = field(np.array(d), np.array(d_dot))
+        assert np.isfinite(F)
+        assert F >= 0
+
+
+def test_ttc_field_5_4():
+    f = TimeToCollisionField(eta=0.5, t0=1.0)
+    d = np.full(5, 0.2)
+    d_dot = np.array([0.1, 0.0, -0.1, -0.2, -1.0])  # receding, still, approaching slowly..fast
+    Tc = -d / np.where(d_dot == 0, np.nan, d_dot)
+    F = f(d, d_dot)
+    assert F[0] == 0.0 and F[1] == 0.0  # separating or parallel: no force
+    assert F[2] == 0.0  # T_c = 2 s > T0
+    for i in (3, 4):
+        assert F[i] == pytest.approx(0.5 * (1 / Tc[i] - 1 / 1.0) / Tc[i] ** 2)
+    assert F[4] > F[3]
+    # bounded as d_dot -> 0 from below: no NaN, tends to 0
+    tiny = f(np.full(3, 0.2), np.array([-1e-12, -1e-300, -0.0]))
+    np.testing.assert_array_equal(tiny, 0.0)
+
+
+def test_penetration_and_caps_give_finite_numbers():
+    f = DistanceField(1.0, 0.3, max_force=500.0)
+    F = f(np.array([-0.1, 0.0, 1e-9]), np.zeros(3))
+    np.testing.assert_array_equal(F, 500.0)
+    uncapped = DistanceField(1.0, 0.3)(np.array([-0.1]), np.zeros(1))
+    assert np.isfinite(uncapped).all() and uncapped[0] > 1e8
+
+
+def test_bad_field_parameters():
+    with pytest.raises(ScenarioError, match="rho0"):
+        DistanceField(1.0, -0.3)
+    with pytest.raises(ScenarioError, match="eta"):
+        TimeToCollisionField(0.0, 1.0)
+
+
+def test_joint_limit_field_pushes_away_from_the_limits():
+    """(6.97) with the signs that repel (the printed ones attract, docs/errata.md)."""
+    field = JointLimitField(np.array([-1.0, -1.0]), np.array([1.0, 1.0]), eta=0.1, rho0=0.2)
+    u = field(np.array([-0.95, 0.95]))
+    assert u[0] > 0 and u[1] < 0
+    np.testing.assert_array_equal(field(np.array([0.0, 0.5])), 0.0)
+    assert np.isfinite(field(np.array([-1.5, 1.5]))).all()  # beyond the limits: finite
+
+
+def simulate_1d(field, kp, kd, gap, dt=1e-4, T=6.0, x0=-0.5):
+    """The scalar system of 6.6.2: wall at x = 0 (obstacle x > 0), reference at x_d = gap > 0.
+
+    x'' = -kp (x - x_d) - kd x' - F(d, d_dot), d = -x, from rest at x0 < 0.
+    """
+    x, v = x0, 0.0
+    xs, vs = [], []
+    for _ in range(int(T / dt)):
+        d, d_dot = -x, -v
+        F = float(field(np.array(d), np.array(d_dot)))
+        a = -kp * (x - gap) - kd * v - F
+        v += dt * a
+        x += dt * v
+        xs.append(x)
+        vs.append(v)
+    return np.array(xs), np.array(vs)
+
+
+def test_distance_field_settles_at_the_root_of_6_61():
+    """The collision-free equilibrium of the distance field is the root of (6.61)."""
+    field, kp, kd, gap = DistanceField(eta=0.002, rho0=0.3), 10.0, 8.0, 0.2
+    x, v = simulate_1d(field, kp, kd, gap)
+    d_root = distance_equilibrium(field, kp, gap)
+    assert abs(-x[-1] - d_root) < 1e-4
+    assert np.all(x < 0)  # never reaches the wall
+    # kp e = F at the root
+    assert kp * (d_root + gap) == pytest.approx(
+        float(field(np.array(d_root), np.array(0.0))), rel=1e-9
+    )
+
+
+def test_ttc_field_approaches_the_wall_with_vanishing_speed():
+    """6.6.2: with the time-to-collision field the error tends to the wall, d_dot -> 0."""
+    field, kp, kd, gap = TimeToCollisionField(eta=0.05, t0=0.5), 10.0, 8.0, 0.2
+    x, v = simulate_1d(field, kp, kd, gap, T=8.0)
+    assert np.all(x < 0)
+    d_root = distance_equilibrium(DistanceField(eta=0.002, rho0=0.3), kp, gap)
+    assert -x[-1] < 0.01 < d_root  # far closer to the wall than the distance field settles
+    assert abs(v[-1]) < 1e-3  # and arriving with vanishing speed
