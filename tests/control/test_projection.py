@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from escort import finite_difference as fd
 from escort.control.projection import (
-    S,
     ProjectorHistory,
+    S,
     free_space_projector,
     gamma,
     gamma_single,
@@ -171,4 +170,5 @@ def test_projector_history_differences_and_resets():
         ddP, fd.derivative(lambda s: fd.derivative(P_of, s, h=1e-5), dt, h=1e-4), atol=5e-2
     )
     dP, ddP = history.update(P_of(3 * dt), key=("a", "b"))  # contact set changed: restart
-    assert not dP.any() and not ddP.any()
+    assert not dP.any()
+    assert not ddP.any()

@@ -42,7 +42,8 @@ def test_ttc_field_5_4():
     d_dot = np.array([0.1, 0.0, -0.1, -0.2, -1.0])  # receding, still, approaching slowly..fast
     Tc = -d / np.where(d_dot == 0, np.nan, d_dot)
     F = f(d, d_dot)
-    assert F[0] == 0.0 and F[1] == 0.0  # separating or parallel: no force
+    assert F[0] == 0.0
+    assert F[1] == 0.0
     assert F[2] == 0.0  # T_c = 2 s > T0
     for i in (3, 4):
         assert F[i] == pytest.approx(0.5 * (1 / Tc[i] - 1 / 1.0) / Tc[i] ** 2)
@@ -57,7 +58,8 @@ def test_penetration_and_caps_give_finite_numbers():
     F = f(np.array([-0.1, 0.0, 1e-9]), np.zeros(3))
     np.testing.assert_array_equal(F, 500.0)
     uncapped = DistanceField(1.0, 0.3)(np.array([-0.1]), np.zeros(1))
-    assert np.isfinite(uncapped).all() and uncapped[0] > 1e8
+    assert np.isfinite(uncapped).all()
+    assert uncapped[0] > 1e8
 
 
 def test_bad_field_parameters():
@@ -71,7 +73,8 @@ def test_joint_limit_field_pushes_away_from_the_limits():
     """(6.97) with the signs that repel (the printed ones attract, docs/errata.md)."""
     field = JointLimitField(np.array([-1.0, -1.0]), np.array([1.0, 1.0]), eta=0.1, rho0=0.2)
     u = field(np.array([-0.95, 0.95]))
-    assert u[0] > 0 and u[1] < 0
+    assert u[0] > 0
+    assert u[1] < 0
     np.testing.assert_array_equal(field(np.array([0.0, 0.5])), 0.0)
     assert np.isfinite(field(np.array([-1.5, 1.5]))).all()  # beyond the limits: finite
 
@@ -97,7 +100,7 @@ def simulate_1d(field, kp, kd, gap, dt=1e-4, T=6.0, x0=-0.5):
 def test_distance_field_settles_at_the_root_of_6_61():
     """The collision-free equilibrium of the distance field is the root of (6.61)."""
     field, kp, kd, gap = DistanceField(eta=0.002, rho0=0.3), 10.0, 8.0, 0.2
-    x, v = simulate_1d(field, kp, kd, gap)
+    x, _v = simulate_1d(field, kp, kd, gap)
     d_root = distance_equilibrium(field, kp, gap)
     assert abs(-x[-1] - d_root) < 1e-4
     assert np.all(x < 0)  # never reaches the wall
