@@ -1,0 +1,235 @@
+"""Closest points between two convex shapes by the coupled descent (4.32)-(4.35).
+
+For robot links covered by ellipsoids (section 4.4.1): a point psi_a on shape a slides towards
+psi_b along a's boundary and psi_b towards psi_a along b's,
+
+    psi_a_dot =  S(n_a) (psi_b - psi_a) / |.| - K sign(beta_a) n_a                (4.32), (4.34)
+    psi_b_dot = -S(n_b) (psi_b - psi_a) / |.| - K sign(beta_b) n_b                (4.33), (4.35)
+
+(the boundary terms descend, as in (4.15); see docs/errata.md). The ``"newton"`` rule takes
+the same directions with variable steps, as for a segment (:mod:`escort.geometry.descent`):
+Newton projections onto both boundaries and one coupled Riemannian Newton step of
+|psi_b - psi_a|^2 / 2 over both tangent planes (a 6x6 solve), capped. Each point is stored in
+its own shape frame, so it follows its shape's motion.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from escort.errors import ShapeError
+from escort.geometry.base import TINY_GRADIENT, Shape
+from escort.geometry.motion import MotionState
+from escort.geometry.rfunctions import r_combine
+
+__all__ = ["ClosestPair", "ConvexPairEstimator", "closest_points_convex"]
+
+
+class ClosestPair(NamedTuple):
+    """Closest points of two shapes (world frame)."""
+
+    distance: float  # [m]; an estimate of minus the overlap when they penetrate
+    point_a: np.ndarray  # (3,) on a's surface
+    point_b: np.ndarray  # (3,) on b's surface
+    normal: np.ndarray  # (3,) unit, from b towards a
+    penetrating: bool
+
+
+def _as_pose(pose, name: str) -> tuple[np.ndarray, np.ndarray]:
+    if pose is None:
+        return np.eye(3), np.zeros(3)
+    if isinstance(pose, MotionState):
+        return pose.R, pose.p
+    if isinstance(pose, tuple) and len(pose) == 2:
+        return np.asarray(pose[0], float), np.asarray(pose[1], float)
+    T = np.asarray(pose, dtype=float)
+    if T.shape != (4, 4):
+        raise ShapeError(f"{name} must be None, a 4x4 matrix, (R, p) or a MotionState")
+    return T[:3, :3], T[:3, 3]
+
+
+def _eval(shape: Shape, x: np.ndarray, order: int):
+    b, G, H = shape._eval_pieces(x, order)
+    return r_combine(b, G, H)
+
+
+def _unit(v):
+    n = float(np.linalg.norm(v))
+    return (v / n, n) if n > TINY_GRADIENT else (np.array([1.0, 0.0, 0.0]), 0.0)
+
+
+class ConvexPairEstimator:
+    """Warm-started closest points between convex shapes a and b (4.32)-(4.35).
+
+    ``step`` is ``"newton"`` (default) or ``"sliding"`` (the thesis's Euler steps with speeds
+    ``k1`` (boundary) and ``k2`` (sliding) [m/s]); ``iterations`` per :meth:`update`.
+    """
+
+    def __init__(
+        self,
+        shape_a: Shape,
+        shape_b: Shape,
+        *,
+        step: str = "newton",
+        iterations: int = 1,
+        k1: float = 2.0,
+        k2: float = 2.0,
+        step_cap: float = 0.5,
+        damping: float = 1e-9,
+    ):
+        for name, s in (("shape_a", shape_a), ("shape_b", shape_b)):
+            if not isinstance(s, Shape):
+                raise ShapeError(f"ConvexPairEstimator: {name} must be a Shape, got {s!r}")
+            if not s.convex:
+                raise ShapeError(f"ConvexPairEstimator: {name} must be convex (split unions)")
+        if step not in ("newton", "sliding"):
+            raise ShapeError(
+                f"ConvexPairEstimator: step must be 'newton' or 'sliding', got {step!r}"
+            )
+        self.a, self.b = shape_a, shape_b
+        self.step, self.iterations = step, int(iterations)
+        self.k1, self.k2, self.mu = float(k1), float(k2), float(damping)
+        ca, ra = shape_a.bounding_sphere()
+        cb, rb = shape_b.bounding_sphere()
+        self._bounds = ((ca, ra if np.isfinite(ra) else 1.0), (cb, rb if np.isfinite(rb) else 1.0))
+        self._cap = step_cap * min(self._bounds[0][1], self._bounds[1][1])
+        self.psi_a: np.ndarray | None = None  # in a's frame
+        self.psi_b: np.ndarray | None = None  # in b's frame
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self.psi_a = self.psi_b = None
+
+    def _start(self, Ra, pa, Rb, pb):
+        (ca, ra), (cb, rb) = self._bounds
+        wa, wb = Ra @ ca + pa, Rb @ cb + pb
+        d, _ = _unit(wb - wa)
+        self.psi_a = ca + ra * (Ra.T @ d)
+        self.psi_b = cb - rb * (Rb.T @ d)
+        for shape, attr in ((self.a, "psi_a"), (self.b, "psi_b")):
+            if shape.dim == 2:
+                getattr(self, attr)[2] = 0.0
+
+    def update(self, pose_a=None, pose_b=None, dt: float = 1e-3) -> ClosestPair:
+        """Iterate at the given poses (4x4, (R, p), MotionState or None) and report."""
+        Ra, pa = _as_pose(pose_a, "pose_a")
+        Rb, pb = _as_pose(pose_b, "pose_b")
+        if self.psi_a is None:
+            self._start(Ra, pa, Rb, pb)
+        for _ in range(self.iterations):
+            if self.step == "newton":
+                self._newton(Ra, pa, Rb, pb)
+            else:
+                self._sliding(Ra, pa, Rb, pb, dt / self.iterations)
+        return self._report(Ra, pa, Rb, pb)
+
+    # ------------------------------------------------------------------ steps
+    def _world(self, shape, psi, R, p, order):
+        z, g, h = _eval(shape, psi, order)
+        g = R @ g
+        h = None if h is None else R @ h @ R.T
+        return R @ psi + p, z, g, h
+
+    def _newton(self, Ra, pa, Rb, pb):
+        xa, za, ga, ha = self._world(self.a, self.psi_a, Ra, pa, 2)
+        xb, zb, gb, hb = self._world(self.b, self.psi_b, Rb, pb, 2)
+        na, gna = _unit(ga)
+        nb, gnb = _unit(gb)
+        cap = self._cap
+
+        def proj(z, g, gn):
+            if gn == 0.0:
+                return np.zeros(3)
+            step = -z * g / gn**2
+            ln = float(np.linalg.norm(step))
+            return step * min(1.0, cap / ln) if ln > 0 else step
+
+        xa = xa + proj(za, ga, gna)
+        xb = xb + proj(zb, gb, gnb)
+        D = xb - xa
+        I3 = np.eye(3)
+        Sa, Sb = I3 - np.outer(na, na), I3 - np.outer(nb, nb)
+        la = max(float(na @ D), 0.0) / gna if gna > 0 else 0.0
+        lb = max(float(-(nb @ D)), 0.0) / gnb if gnb > 0 else 0.0
+        J = np.zeros((6, 6))
+        J[:3, :3] = Sa @ ((1.0 + self.mu) * I3 + la * ha) @ Sa + np.outer(na, na)
+        J[3:, 3:] = Sb @ ((1.0 + self.mu) * I3 + lb * hb) @ Sb + np.outer(nb, nb)
+        J[:3, 3:] = -Sa @ Sb
+        J[3:, :3] = -Sb @ Sa
+        rhs = np.concatenate([Sa @ D, -(Sb @ D)])
+        try:
+            t = np.linalg.solve(J, rhs)
+        except np.linalg.LinAlgError:
+            t = rhs
+        if float(t @ rhs) <= 0.0:
+            t = rhs
+        for sl in (slice(0, 3), slice(3, 6)):
+            ln = float(np.linalg.norm(t[sl]))
+            if ln > cap:
+                t[sl] *= cap / ln
+        self.psi_a = Ra.T @ (xa + t[:3] - pa)
+        self.psi_b = Rb.T @ (xb + t[3:] - pb)
+
+    def _sliding(self, Ra, pa, Rb, pb, h):
+        xa, za, ga, _ = self._world(self.a, self.psi_a, Ra, pa, 1)
+        xb, zb, gb, _ = self._world(self.b, self.psi_b, Rb, pb, 1)
+        na, _ = _unit(ga)
+        nb, _ = _unit(gb)
+        D = xb - xa
+        fa, _ = _unit(D - (D @ na) * na)
+        fb, _ = _unit(D - (D @ nb) * nb)
+        fa = fa if np.linalg.norm(D - (D @ na) * na) > 0 else np.zeros(3)
+        fb = fb if np.linalg.norm(D - (D @ nb) * nb) > 0 else np.zeros(3)
+        xa = xa + h * (self.k2 * fa - self.k1 * np.sign(za) * na)  # (4.32)
+        xb = xb + h * (-self.k2 * fb - self.k1 * np.sign(zb) * nb)  # (4.33)
+        self.psi_a = Ra.T @ (xa - pa)
+        self.psi_b = Rb.T @ (xb - pb)
+
+    def _report(self, Ra, pa, Rb, pb) -> ClosestPair:
+        xa = Ra @ self.psi_a + pa
+        xb = Rb @ self.psi_b + pb
+        diff = xa - xb
+        n, d = _unit(diff)
+        # Overlap: a's point inside b or b's point inside a.
+        zab, gab, _ = _eval(self.b, Rb.T @ (xa - pb), 1)
+        zba, gba, _ = _eval(self.a, Ra.T @ (xb - pa), 1)
+        pen = bool(zab < 0.0 or zba < 0.0)
+        if pen:
+            depth = max(
+                -float(zab) / max(float(np.linalg.norm(gab)), 1e-300),
+                -float(zba) / max(float(np.linalg.norm(gba)), 1e-300),
+                0.0,
+            )
+            n = Rb @ _unit(gab)[0] if zab < 0.0 else -(Ra @ _unit(gba)[0])
+            d = -depth
+        elif d == 0.0:
+            n = Rb @ _unit(_eval(self.b, self.psi_b, 1)[1])[0]
+        return ClosestPair(float(d), xa, xb, n, pen)
+
+
+def closest_points_convex(
+    shape_a: Shape,
+    shape_b: Shape,
+    pose_a=None,
+    pose_b=None,
+    *,
+    max_iterations: int = 200,
+    tol: float = 1e-12,
+    **options,
+) -> ClosestPair:
+    """Closest points between convex ``shape_a`` and ``shape_b`` placed by ``pose_a``,
+    ``pose_b``, by (4.32)-(4.35) run to convergence from the default start."""
+    est = ConvexPairEstimator(shape_a, shape_b, **options)
+    res = est.update(pose_a, pose_b)
+    for _ in range(max_iterations - 1):
+        new = est.update(pose_a, pose_b)
+        change = max(
+            float(np.max(np.abs(new.point_a - res.point_a))),
+            float(np.max(np.abs(new.point_b - res.point_b))),
+        )
+        res = new
+        if change <= tol:
+            break
+    return res

@@ -1,0 +1,309 @@
+"""The thesis's dynamic steepest-descent closest-point system (4.9)-(4.18), on arrays.
+
+A point psi (in the shape's canonical frame) descends onto the boundary Z = 0 (the K1 term,
+(4.10)-(4.11)) and slides along it towards the segment (the K2 term, (4.13)-(4.14)); the
+segment point p(psi) is in closed form (4.12). With the erratum of (4.10)/(4.15) corrected (the
+boundary term descends) the continuous system reads
+
+    psi_dot = K2 S(n) F / |S(n) F| - K1 sign(Z) n,    F = o_i + p(psi) (o_{i+1} - o_i) - psi,
+
+with the conventions (4.16)-(4.17) (a zero vector is not normalized). Two discrete step rules:
+
+``"sliding"``
+    Explicit Euler of that system with step h: the thesis as written. Sliding mode: psi
+    chatters about the equilibrium with an amplitude of about K h (1 mm for K = 1 m/s at 1 kHz),
+    and converges no faster than K h per step.
+
+``"newton"`` (default)
+    The same two directions with *variable step lengths* (the idea of section 4.5). The
+    boundary term is the Newton projection -Z grad Z / |grad Z|^2 (the length that zeroes the
+    linearized Z). The sliding term is the Riemannian Newton step of f(psi) = |p(psi) - psi|^2/2
+    on the boundary: solve (S (Q + lambda Hess Z) S + (I - S)) t = S F, with S = S(n) (1.5),
+    Q = I - u u^T / |u|^2 (the Hessian of f while p is inside the segment, I at an end) and
+    lambda = grad Z . F / |grad Z|^2. It is the thesis's K2 direction preconditioned by the
+    curvature: the step vanishes at the equilibrium (no chatter) and converges quadratically.
+    Every step is capped (a trust region, the counterpart of the gains' speed limit). The
+    projection comes first and the slide starts from the projected point.
+
+    Shapes that are R-function intersections (boxes, cylinders, :class:`Intersection`) are
+    handled piece by piece (the rows of J_beta, (4.25)): the projection is onto all pieces
+    that are active or violated at once, and the slide runs in the tangent space of the
+    pieces with positive multipliers, so that edges and corners, where grad Z jumps, are
+    reached exactly instead of chattered around.
+
+All functions broadcast over leading dimensions (pairs); parameters broadcast against them.
+A shape's "pieces" are ``(b (..., n), G (..., n, 3), H (..., n, 3, 3) or None)``. ``inv_uu``
+is 1 / |U|^2 (0 for a zero-length segment), computed once per update.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from escort.geometry._fast import dot, matvec
+from escort.geometry.base import TINY_GRADIENT
+from escort.geometry.rfunctions import r_combine
+
+__all__ = [
+    "Measure",
+    "default_start",
+    "far_side",
+    "inside_depth",
+    "measure",
+    "newton_slide",
+    "newton_step",
+    "segment_point",
+    "sliding_step",
+    "top_normal",
+]
+
+_EX = np.array([1.0, 0.0, 0.0])
+_EY = np.array([0.0, 1.0, 0.0])
+_I3 = np.eye(3)
+#: Pieces whose first-order signed distance is above -ACTIVE_TOL [m] are active.
+ACTIVE_TOL = 1e-8
+
+
+_dot = dot
+
+
+def _unit(v, fallback):
+    n2 = _dot(v, v)
+    ok = n2 > 1e-60
+    out = v / np.sqrt(np.where(ok, n2, 1.0))[..., None]
+    return np.where(ok[..., None], out, fallback), ok
+
+
+def _capped(step, cap):
+    ln = np.sqrt(_dot(step, step))
+    return step * np.minimum(1.0, cap / (ln + 1e-300))[..., None]
+
+
+def inverse_length2(U):
+    """1 / |U|^2, or 0 for a zero-length segment (then p(psi) is its single point)."""
+    uu = _dot(U, U)
+    return np.where(uu > 1e-24, 1.0 / np.where(uu > 1e-24, uu, 1.0), 0.0)
+
+
+def segment_point(psi, A, U, inv_uu):
+    """(4.12): ``(s_raw, s, P)``, the unsaturated and saturated parameter of the segment point
+    P = A + s U closest to psi."""
+    s_raw = _dot(U, psi - A) * inv_uu
+    s = np.minimum(np.maximum(s_raw, 0.0), 1.0)
+    return s_raw, s, A + s[..., None] * U
+
+
+def default_start(A, U, inv_uu, center, radius, mask):
+    """A start psi0 on the bounding sphere, on the side of the segment (section 4.3.1).
+
+    ``center`` (.., 3) and ``radius`` (..) of the bounding sphere in the canonical frame and
+    ``mask`` (.., 3) its metric ((1, 1, 0) for planar prisms: a bounding cylinder along z).
+    """
+    Um = U * mask
+    um = _dot(Um, Um)
+    inv_m = np.where(um > 1e-24, 1.0 / np.where(um > 1e-24, um, 1.0), 0.0)
+    _, s, _ = segment_point(center * mask, A * mask, Um, inv_m)
+    P = A + s[..., None] * U
+    d = (P - center) * mask
+    # The centre lies on the segment: any direction perpendicular to it will do.
+    planar = mask[..., 2:] == 0.0
+    helper = np.where(np.abs(U[..., :1]) < 0.9 * np.sqrt(_dot(U, U))[..., None], _EX, _EY)
+    perp = np.where(
+        planar, np.stack([-U[..., 1], U[..., 0], 0.0 * U[..., 2]], axis=-1), np.cross(U, helper)
+    )
+    fb, _ = _unit(perp, _EX)
+    dirn, _ = _unit(d, fb)
+    start = center + np.asarray(radius)[..., None] * dirn
+    # Planar prisms: keep the segment's height so that a planar scene stays in its plane.
+    return np.where(mask == 0.0, P, start)
+
+
+def normal(pieces):
+    """Unit outward normal grad Z / |grad Z| from the pieces (x axis where it vanishes)."""
+    b, G, _ = pieces
+    g = G[..., 0, :] if b.shape[-1] == 1 else r_combine(b, G)[1]
+    gg = _dot(g, g)
+    ok = gg > TINY_GRADIENT**2
+    return np.where(ok[..., None], g / np.sqrt(np.where(ok, gg, 1.0))[..., None], _EX)
+
+
+def _working_set(b, G):
+    gn2 = dot(G, G)
+    okp = gn2 > TINY_GRADIENT**2
+    sd = np.where(okp, b / np.sqrt(np.where(okp, gn2, 1.0)), -np.inf)
+    top = sd >= np.max(sd, axis=-1, keepdims=True)
+    return okp & ((sd >= -ACTIVE_TOL) | top), okp & top
+
+
+def _gram(Gw, W):
+    n = W.shape[-1]
+    eye = np.eye(n)
+    return Gw @ np.swapaxes(Gw, -1, -2) + eye * (~W)[..., None, :] + 1e-14 * eye
+
+
+class Measure(NamedTuple):
+    """psi projected onto the boundary and its segment point, with what the slide reuses."""
+
+    psi_p: np.ndarray  # (..., 3) psi after the (capped) Newton projection
+    s_raw: np.ndarray  # (...,) unsaturated segment parameter of psi_p (4.12)
+    s: np.ndarray  # (...,) saturated
+    P: np.ndarray  # (..., 3) the segment point p(psi_p)
+    F: np.ndarray  # (..., 3) P - psi_p (4.13)
+    n: np.ndarray  # (..., 3) unit outward normal at psi (zero where grad Z vanishes)
+    aux: tuple
+
+
+def measure(psi, pieces, A, U, inv_uu, cap, project: bool = True) -> Measure:
+    """The K1 half of a step: Newton projection of psi onto the (active pieces') boundary,
+    then the closest segment point (4.12) and the distance vector F (4.13)."""
+    b, G, _ = pieces
+    if b.shape[-1] == 1:
+        g = G[..., 0, :]
+        gg = _dot(g, g)
+        ok = gg > TINY_GRADIENT**2
+        inv_gg = np.where(ok, 1.0 / np.where(ok, gg, 1.0), 0.0)
+        n = g * np.sqrt(inv_gg)[..., None]
+        if project:
+            bn = b[..., 0] * inv_gg
+            k = np.minimum(1.0, cap / (np.abs(bn) * np.sqrt(gg) + 1e-300))
+            psi = psi - (k * bn)[..., None] * g
+        aux = (g, inv_gg)
+    else:
+        W, top = _working_set(b, G)
+        Gw = G * W[..., None]
+        gram = _gram(Gw, W)
+        if project:
+            y = np.linalg.solve(gram, (b * W)[..., None])[..., 0]
+            psi = psi + _capped(-np.einsum("...i,...ij->...j", y, Gw), cap)
+        n = normal(pieces)
+        aux = (W, top, Gw, gram)
+    s_raw, s, P = segment_point(psi, A, U, inv_uu)
+    return Measure(psi, s_raw, s, P, P - psi, n, aux)
+
+
+def _solve(Hs, rhs):
+    try:
+        return np.linalg.solve(Hs, rhs)
+    except np.linalg.LinAlgError:  # exactly singular metric somewhere: plain gradient steps
+        return rhs
+
+
+def newton_slide(m: Measure, pieces, psi, U, inv_uu, cap, mu=1e-9, convex=True):
+    """The K2 half of a ``"newton"`` step: the capped Riemannian Newton step t (module
+    docstring) from ``m.psi_p`` along the boundary; ``psi`` is the point before projection."""
+    b, G, H = pieces
+    F = m.F
+    w = ((m.s_raw > 0.0) & (m.s_raw < 1.0)) * inv_uu
+    M = (1.0 + mu) * _I3 - U[..., :, None] * (U * w[..., None])[..., None, :]
+    if b.shape[-1] == 1:
+        g, inv_gg = m.aux
+        lam = _dot(g, F) * inv_gg
+        SF = F - lam[..., None] * g
+        if H is not None:
+            M = M + np.maximum(lam, 0.0)[..., None, None] * H[..., 0, :, :]
+        # t = argmin over the tangent plane: M t = SF - nu n with n . t = 0 (Schur complement).
+        n = m.n
+        X = _solve(M, np.stack([SF, n], axis=-1))
+        x, y = X[..., 0], X[..., 1]
+        t = x - (_dot(n, x) / (_dot(n, y) + 1e-300))[..., None] * y
+        if not convex:
+            t = np.where((_dot(t, SF) > 0.0)[..., None], t, SF)
+        return _capped(t, cap)
+    W, top, Gw, gram = m.aux
+    GF = dot(Gw, F[..., None, :])
+    lam = np.linalg.solve(gram, GF[..., None])[..., 0]
+    W2 = W & (lam > 0.0)
+    W2 = np.where(np.any(W2, axis=-1, keepdims=True), W2, top)
+    Gw2 = G * W2[..., None]
+    rhs = np.concatenate([Gw2, dot(Gw2, F[..., None, :])[..., None]], axis=-1)
+    X = np.linalg.solve(_gram(Gw2, W2), rhs)
+    S = _I3 - np.swapaxes(Gw2, -1, -2) @ X[..., :3]
+    if H is not None:
+        lam2 = np.maximum(X[..., 3], 0.0) * W2
+        M = M + np.einsum("...i,...ijk->...jk", lam2, H)
+    SF = matvec(S, F)
+    t = _solve(S @ M @ S + (_I3 - S), SF[..., None])[..., 0]
+    t = _capped(np.where((_dot(t, SF) > 0.0)[..., None], t, SF), cap)
+    # Ratio test of active-set methods: stop where the step would cross the boundary of a
+    # piece outside the working set (e.g. slide across a cylinder's cap onto its rim, not
+    # past it). If a piece just dropped (negative multiplier) blocks the Newton step, take
+    # the projected gradient instead, which leaves that piece inwards.
+    b_lin = b + dot(G, (m.psi_p - psi)[..., None, :])
+    alpha_n = _ratio(G, t, b_lin, W2)
+    t_g = _capped(SF, cap)
+    alpha_g = _ratio(G, t_g, b_lin, W2)
+    use_n = alpha_n >= 0.1
+    return np.where(use_n[..., None], t * alpha_n[..., None], t_g * alpha_g[..., None])
+
+
+def newton_step(psi, pieces, A, U, inv_uu, cap, mu=1e-9, convex=True):
+    """One full ``"newton"`` iteration (projection, then slide): returns the new psi."""
+    cap = np.asarray(cap)
+    m = measure(psi, pieces, A, U, inv_uu, cap)
+    return m.psi_p + newton_slide(m, pieces, psi, U, inv_uu, cap, mu, convex)
+
+
+def _ratio(G, t, b_lin, W2):
+    """Largest fraction in [0, 1] of the step t keeping the pieces outside W2 non-positive."""
+    Gt = dot(G, t[..., None, :])
+    block = (Gt > 0.0) & ~W2 & (b_lin < ACTIVE_TOL)
+    ratio = np.maximum(-b_lin, 0.0) / np.where(block, Gt, 1.0)
+    return np.minimum(np.min(np.where(block, ratio, 1.0), axis=-1), 1.0)
+
+
+def sliding_step(psi, pieces, A, U, inv_uu, h, k1, k2):
+    """One explicit-Euler step of the thesis's system (4.15) (descending; 4.16-4.17)."""
+    b, G, _ = pieces
+    z = b[..., 0] if b.shape[-1] == 1 else r_combine(b, G)[0]
+    n = normal(pieces)
+    _, _, P = segment_point(psi, A, U, inv_uu)
+    F = P - psi
+    Ft = F - _dot(F, n)[..., None] * n
+    dir_t, _ = _unit(Ft, 0.0)
+    dir_n = -np.sign(z)[..., None] * n
+    return psi + h * (k2 * dir_t + k1 * dir_n)
+
+
+def far_side(pieces, F, settle):
+    """True where psi sits on the far side of the shape from the segment: psi is on the
+    boundary (within ``settle`` [m], first order) and F makes an angle of more than 120 degrees
+    with the normal of every active piece (the unstable equilibrium of section 4.3.1 and its
+    neighbourhood). The estimator restarts such pairs."""
+    b, G, _ = pieces
+    fn = np.sqrt(_dot(F, F))
+    if b.shape[-1] == 1:
+        g = G[..., 0, :]
+        gn = np.sqrt(_dot(g, g))
+        on = np.abs(b[..., 0]) <= settle * gn
+        return on & (_dot(g, F) < -0.5 * gn * fn)
+    W, _ = _working_set(b, G)
+    gn = np.sqrt(dot(G, G))
+    on = np.all((np.abs(b) <= settle[..., None] * gn) | ~W, axis=-1)
+    behind = dot(G, F[..., None, :]) < -0.5 * gn * fn[..., None]
+    return on & np.all(behind | ~W, axis=-1) & np.any(W, axis=-1)
+
+
+def top_normal(pieces):
+    """Unit gradient of the most active piece (the nearest boundary from inside)."""
+    b, G, _ = pieces
+    gn2 = dot(G, G)
+    okp = gn2 > TINY_GRADIENT**2
+    gn = np.sqrt(np.where(okp, gn2, 1.0))
+    sd = np.where(okp, b / gn, -np.inf)
+    k = np.argmax(sd, axis=-1)
+    g = np.take_along_axis(G / gn[..., None], k[..., None, None], axis=-2)[..., 0, :]
+    ok = np.take_along_axis(okp, k[..., None], axis=-1)[..., 0]
+    return np.where(ok[..., None], g, _EX)
+
+
+def inside_depth(pieces):
+    """(inside, depth): Z < 0 and the first-order depth min_i (-beta_i / |grad beta_i|)."""
+    b, G, _ = pieces
+    gn2 = dot(G, G)
+    okp = gn2 > TINY_GRADIENT**2
+    sd = np.where(okp, b / np.sqrt(np.where(okp, gn2, 1.0)), -np.inf)
+    worst = np.max(sd, axis=-1)
+    depth = np.where(np.isfinite(worst), np.maximum(-worst, 0.0), 0.0)
+    return np.max(b, axis=-1) < 0.0, depth

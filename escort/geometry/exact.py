@@ -1,0 +1,256 @@
+"""Exact distances through coal (GJK/EPA): the tests' oracle, the runner's clearance measure
+and an alternative distance backend where every obstacle is a coal primitive.
+
+Shape to coal (all in the shape frame; coal's Capsule/Cylinder are centred on their local z):
+
+====================================  ===========================================
+escort                                coal
+====================================  ===========================================
+Sphere (3-D)                          Sphere(r)
+Sphere (planar circle, a prism)       Cylinder(r, 2 L) along z
+Ellipsoid (3-D)                       Ellipsoid(radii)
+Box (3-D / planar rectangle)          Box(2 h) / Box(2 h_x, 2 h_y, 2 L)
+HalfSpace (3-D or planar)             Halfspace(n, d): the solid n . x <= d, as ours
+Cylinder                              Cylinder(r, 2 half_length)
+Capsule (3-D)                         Capsule(r, |p1 - p0|) on the p0-p1 axis
+Union of the above                    the minimum over its pieces
+====================================  ===========================================
+
+``L`` is :data:`~escort.geometry.estimator.PRISM_HALF_LENGTH` (planar prisms are long, not
+infinite). Superellipsoids, planar ellipses and stadiums, and R-function intersections have no
+exact coal counterpart: :class:`ExactDistance` raises :class:`~escort.errors.ShapeError` for
+them. The robot's segments are coal capsules. Coal reports a negative distance (the EPA
+penetration depth) for overlapping shapes.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import coal
+import numpy as np
+
+from escort.errors import ShapeError
+from escort.geometry.base import Shape
+from escort.geometry.estimator import PRISM_HALF_LENGTH, Contacts
+from escort.geometry.motion import Static
+from escort.geometry.obstacle import Obstacle
+from escort.geometry.rfunctions import Intersection, Union
+from escort.geometry.shapes import Box, Capsule, Cylinder, Ellipsoid, HalfSpace, Sphere
+
+__all__ = ["ExactDistance", "ExactResult", "to_coal"]
+
+
+class ExactResult(NamedTuple):
+    """Exact closest points of all (K segments x M obstacles) pairs."""
+
+    distance: np.ndarray  # (K, M) [m] capsule to obstacle, negative on penetration
+    robot_point: np.ndarray  # (K, M, 3) on the capsule *surface* (coal's witness)
+    obstacle_point: np.ndarray  # (K, M, 3) on the obstacle surface
+    normal: np.ndarray  # (K, M, 3) unit, from the obstacle towards the robot
+    segment_param: np.ndarray  # (K, M) s of the axis point (robot_point + r normal)
+
+
+def _frame_z(u: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is the unit vector u (Duff et al. 2017, branch-free basis)."""
+    x, y, z = float(u[0]), float(u[1]), float(u[2])
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    return np.array(
+        [[1.0 + sign * x * x * a, b, x], [sign * b, sign + y * y * a, y], [-sign * x, -y, z]]
+    )
+
+
+def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.ndarray]]:
+    """coal geometries ``(geometry, R, p)`` (placement in the shape frame) whose union is
+    ``shape``; raises :class:`ShapeError` if coal cannot represent it exactly."""
+    if isinstance(shape, Union):
+        out = []
+        for piece in shape.pieces():
+            out.extend(to_coal(piece))
+        return out
+    if isinstance(shape, Intersection):
+        if len(shape.shapes) == 1:
+            return to_coal(shape.shapes[0])
+        raise ShapeError(
+            "coal has no R-function intersection: use the distance estimator, "
+            "or a Box/Cylinder primitive"
+        )
+    L = PRISM_HALF_LENGTH
+    if isinstance(shape, Sphere):
+        if shape.dim == 3:
+            return [(coal.Sphere(shape.radius), np.eye(3), shape.center.copy())]
+        return [(coal.Cylinder(shape.radius, 2.0 * L), np.eye(3), shape.center.copy())]
+    if isinstance(shape, Ellipsoid) and shape.dim == 3:
+        return [(coal.Ellipsoid(shape.radii.copy()), shape.rotation, shape.center.copy())]
+    if isinstance(shape, Box):
+        h = shape.half_extents
+        full = (2 * h[0], 2 * h[1], 2 * h[2] if shape.dim == 3 else 2 * L)
+        return [(coal.Box(*full), shape.rotation, shape.center.copy())]
+    if isinstance(shape, HalfSpace):
+        return [(coal.Halfspace(shape.unit_normal.copy(), shape.offset), np.eye(3), np.zeros(3))]
+    if isinstance(shape, Cylinder):
+        return [
+            (
+                coal.Cylinder(shape.radius, 2.0 * shape.half_length),
+                shape.rotation,
+                shape.center.copy(),
+            )
+        ]
+    if isinstance(shape, Capsule) and shape.dim == 3:
+        mid = 0.5 * (shape.p0 + shape.p1)
+        if shape.length < 1e-12:
+            return [(coal.Sphere(shape.radius), np.eye(3), mid)]
+        R = _frame_z((shape.p1 - shape.p0) / shape.length)
+        return [(coal.Capsule(shape.radius, shape.length), R, mid)]
+    raise ShapeError(f"coal cannot represent {shape!r} exactly; use the distance estimator")
+
+
+class ExactDistance:
+    """Exact capsule-obstacle distances by coal, for every (segment, obstacle) pair.
+
+    ``obstacles`` as for :class:`~escort.geometry.estimator.DistanceEstimator`. One coal
+    query per (segment, coal piece) pair, from Python: exact, and a drop-in backend
+    (:meth:`update` returns the same :class:`Contacts`), but its cost grows with the number
+    of pairs. ``gjk_tolerance`` is coal's (its distance error on curved shapes is about
+    that, relative).
+    """
+
+    def __init__(self, obstacles, gjk_tolerance: float = 1e-9, rho0: float = 0.3):
+        obs = []
+        for i, o in enumerate(obstacles):
+            if isinstance(o, Shape):
+                o = Obstacle(o, Static(), name=f"{o.kind}{i}")
+            if not isinstance(o, Obstacle):
+                raise ShapeError(
+                    f"ExactDistance: obstacles[{i}] must be an Obstacle or a Shape, got {o!r}"
+                )
+            obs.append(o)
+        self.obstacles = obs
+        self.M = len(obs)
+        self.rho0 = float(rho0)
+        self._pieces = []  # (owner, geometry, R0, p0)
+        for m, o in enumerate(obs):
+            try:
+                parts = to_coal(o.shape)
+            except ShapeError as exc:
+                raise ShapeError(f"ExactDistance: obstacle {o.name!r}: {exc}") from exc
+            for geom, R0, p0 in parts:
+                self._pieces.append((m, geom, np.asarray(R0, float), np.asarray(p0, float)))
+        self._req = coal.DistanceRequest()
+        self._req.gjk_tolerance = float(gjk_tolerance)
+        self._req.gjk_max_iterations = 1000
+        self._req.enable_signed_distance = True
+        self._res = coal.DistanceResult()
+        self._caps: list[coal.Capsule] = []
+        self._fns: list[list[coal.ComputeDistance]] = []
+
+    def _ensure(self, K: int) -> None:
+        while len(self._caps) < K:
+            cap = coal.Capsule(0.0, 0.0)
+            self._caps.append(cap)
+            self._fns.append([coal.ComputeDistance(cap, g) for _, g, _, _ in self._pieces])
+
+    def distances(self, t: float, segments, radii=0.0) -> ExactResult:
+        """Exact results at time ``t`` for ``segments`` (K, 2, 3) with capsule ``radii``."""
+        seg = np.asarray(segments, dtype=float)
+        if seg.ndim != 3 or seg.shape[1:] not in ((2, 3), (2, 2)):
+            raise ShapeError(f"segments must have shape (K, 2, 3), got {seg.shape}")
+        if seg.shape[-1] == 2:
+            seg = np.concatenate([seg, np.zeros((*seg.shape[:-1], 1))], axis=-1)
+        K = seg.shape[0]
+        r = np.broadcast_to(np.asarray(radii, dtype=float), (K,))
+        self._ensure(K)
+        # Placements of the coal pieces at t.
+        states = [o.state(t) for o in self.obstacles]
+        tf_obs = []
+        for m, _, R0, p0 in self._pieces:
+            st = states[m]
+            tf_obs.append(coal.Transform3s(st.R @ R0, st.R @ p0 + st.p))
+        tf_seg = []
+        for k in range(K):
+            a, b = seg[k]
+            u = b - a
+            L = float(np.linalg.norm(u))
+            cap = self._caps[k]
+            cap.radius = float(r[k])
+            cap.halfLength = 0.5 * L
+            R = _frame_z(u / L) if L > 1e-12 else np.eye(3)
+            tf_seg.append(coal.Transform3s(R, 0.5 * (a + b)))
+        M = self.M
+        dist = np.full((K, M), np.inf)
+        p_rob = np.zeros((K, M, 3))
+        p_obs = np.zeros((K, M, 3))
+        nrm = np.zeros((K, M, 3))
+        res, req = self._res, self._req
+        for k in range(K):
+            fns = self._fns[k]
+            for j, (m, _, _, _) in enumerate(self._pieces):
+                res.clear()
+                d = fns[j](tf_seg[k], tf_obs[j], req, res)
+                if d < dist[k, m]:
+                    dist[k, m] = d
+                    p_rob[k, m] = res.getNearestPoint1()
+                    p_obs[k, m] = res.getNearestPoint2()
+                    nrm[k, m] = -np.asarray(res.normal)
+        # Unit normals (coal's normal is already unit; guard coincident witnesses).
+        nn = np.linalg.norm(nrm, axis=-1)
+        ok = nn > 1e-12
+        nrm = np.where(
+            ok[..., None], nrm / np.where(ok, nn, 1.0)[..., None], np.array([0.0, 0.0, 1.0])
+        )
+        axis = p_rob + r[:, None, None] * nrm
+        u = seg[:, 1] - seg[:, 0]
+        uu = np.sum(u * u, axis=-1)
+        s = np.where(
+            uu > 1e-24,
+            np.clip(
+                np.einsum("kmi,ki->km", axis - seg[:, None, 0], u)
+                / np.where(uu > 1e-24, uu, 1.0)[:, None],
+                0.0,
+                1.0,
+            ),
+            0.0,
+        )
+        return ExactResult(dist, p_rob, p_obs, nrm, s)
+
+    def update(
+        self,
+        t: float,
+        segments,
+        segment_velocities=None,
+        dt: float | None = None,
+        pair_mask=None,
+        radii=None,
+    ) -> Contacts:
+        """The same :class:`Contacts` as the estimator's update (robot points on the axis)."""
+        seg = np.asarray(segments, dtype=float)
+        K = seg.shape[0]
+        rad = np.zeros(K) if radii is None else np.broadcast_to(np.asarray(radii, float), (K,))
+        ex = self.distances(t, seg, rad)
+        if seg.shape[-1] == 2:
+            seg = np.concatenate([seg, np.zeros((*seg.shape[:-1], 1))], axis=-1)
+        s = ex.segment_param
+        P = seg[:, None, 0] + s[..., None] * (seg[:, None, 1] - seg[:, None, 0])
+        rel = np.zeros((K, self.M, 3))
+        if segment_velocities is not None:
+            sv = np.asarray(segment_velocities, dtype=float)
+            rel = sv[:, None, 0] + s[..., None] * (sv[:, None, 1] - sv[:, None, 0])
+        for m, o in enumerate(self.obstacles):
+            if o.motion.moving:
+                rel[:, m] -= o.state(t).point_velocity(ex.obstacle_point[:, m])
+        d_dot = np.sum(rel * ex.normal, axis=-1)
+        mask = np.ones((K, self.M), bool) if pair_mask is None else np.asarray(pair_mask, bool)
+        return Contacts(
+            ex.distance,
+            d_dot,
+            s,
+            P,
+            ex.obstacle_point,
+            ex.normal,
+            mask & (ex.distance <= self.rho0),
+            ex.distance < 0.0,
+            rad.copy(),
+        )

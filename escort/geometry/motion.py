@@ -1,0 +1,389 @@
+"""How a shape frame moves: pose, twist and acceleration at time t, all analytic.
+
+A :class:`Motion` maps a time t [s] to a :class:`MotionState`: the world pose (R, p) of the
+shape frame, its twist (v = dp/dt [m/s], omega [rad/s], world axes) and its acceleration
+(a = d2p/dt2 [m/s^2], alpha = d omega/dt [rad/s^2]). The time-to-collision field and the
+gamma term of the controller need these rates, so no motion is differentiated numerically.
+
+Registered by name in :data:`MOTIONS` (``static``, ``linear``, ``circular``, ``oscillating``,
+``waypoints``, ``link``) with plain constructor arguments (lists of floats, floats, bools).
+Planar scenes may give 2-element positions; they are placed at z = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+
+from escort.errors import ShapeError
+from escort.geometry.pose import as_point, as_rotation, exp_so3, pose_matrix
+
+__all__ = [
+    "MOTIONS",
+    "Circular",
+    "Linear",
+    "LinkMotion",
+    "Motion",
+    "MotionState",
+    "Oscillating",
+    "Static",
+    "Waypoints",
+]
+
+MOTIONS: dict[str, type[Motion]] = {}
+
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+
+
+def _register(name: str):
+    def deco(cls):
+        cls.kind = name
+        MOTIONS[name] = cls
+        return cls
+
+    return deco
+
+
+def _point3(value, name: str) -> np.ndarray:
+    v = as_point(value, name)
+    return v if v.shape[0] == 3 else np.array([v[0], v[1], 0.0])
+
+
+def _float(value, name: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(out):
+        raise ShapeError(f"{name} must be finite, got {value!r}")
+    return out
+
+
+class MotionState(NamedTuple):
+    """Pose, twist and acceleration of a frame at one instant (world axes, SI units)."""
+
+    R: np.ndarray  # (3, 3)
+    p: np.ndarray  # (3,) [m]
+    v: np.ndarray  # (3,) [m/s] velocity of the frame origin
+    omega: np.ndarray  # (3,) [rad/s]
+    a: np.ndarray  # (3,) [m/s^2] acceleration of the frame origin
+    alpha: np.ndarray  # (3,) [rad/s^2]
+
+    @property
+    def pose(self) -> np.ndarray:
+        """4x4 homogeneous matrix."""
+        return pose_matrix(self.R, self.p)
+
+    @property
+    def twist(self) -> np.ndarray:
+        """(6,) ``[v; omega]``."""
+        return np.concatenate([self.v, self.omega])
+
+    @property
+    def accel(self) -> np.ndarray:
+        """(6,) ``[a; alpha]``."""
+        return np.concatenate([self.a, self.alpha])
+
+    def transform(self, x_local) -> np.ndarray:
+        """World coordinates of local points ``(..., 3)``."""
+        return np.asarray(x_local) @ self.R.T + self.p
+
+    def point_velocity(self, x_world) -> np.ndarray:
+        """Velocity [m/s] of the frame-fixed material point now at ``x_world`` ``(..., 3)``."""
+        r = np.asarray(x_world) - self.p
+        return self.v + np.cross(self.omega, r)
+
+    def point_acceleration(self, x_world) -> np.ndarray:
+        """Acceleration [m/s^2] of the frame-fixed point now at ``x_world``."""
+        r = np.asarray(x_world) - self.p
+        return self.a + np.cross(self.alpha, r) + np.cross(self.omega, np.cross(self.omega, r))
+
+
+def _static_state(R, p) -> MotionState:
+    return MotionState(R, p, _ZERO3, _ZERO3, _ZERO3, _ZERO3)
+
+
+class Motion(ABC):
+    """Where a shape frame is at time t: :meth:`state` (pose, twist, acceleration)."""
+
+    kind: ClassVar[str] = "motion"
+    #: False when the state never changes (the estimator then caches it).
+    moving: bool = True
+
+    @abstractmethod
+    def state(self, t: float) -> MotionState:
+        """The frame's :class:`MotionState` at time ``t`` [s]."""
+
+    def pose(self, t: float) -> np.ndarray:
+        """4x4 world pose at ``t``."""
+        return self.state(t).pose
+
+    def twist(self, t: float) -> np.ndarray:
+        """(6,) ``[v; omega]`` at ``t``."""
+        return self.state(t).twist
+
+    def accel(self, t: float) -> np.ndarray:
+        """(6,) ``[a; alpha]`` at ``t``."""
+        return self.state(t).accel
+
+
+@_register("static")
+class Static(Motion):
+    """A fixed pose: ``position`` [m] and ``rotation`` (see :func:`~.pose.as_rotation`)."""
+
+    moving = False
+
+    def __init__(self, position=(0.0, 0.0, 0.0), rotation=None):
+        self._state = _static_state(
+            as_rotation(rotation, "Static: rotation"), _point3(position, "Static: position")
+        )
+
+    def state(self, t):
+        return self._state
+
+
+@_register("linear")
+class Linear(Motion):
+    """Constant twist: p(t) = p0 + v (t - t0), R(t) = exp([omega] (t - t0)) R0.
+
+    ``velocity`` [m/s] and ``angular_velocity`` [rad/s] in world axes.
+    """
+
+    def __init__(
+        self,
+        position=(0.0, 0.0, 0.0),
+        velocity=(0.0, 0.0, 0.0),
+        rotation=None,
+        angular_velocity=(0.0, 0.0, 0.0),
+        t0: float = 0.0,
+    ):
+        self.p0 = _point3(position, "Linear: position")
+        self.v = _point3(velocity, "Linear: velocity")
+        self.R0 = as_rotation(rotation, "Linear: rotation")
+        self.omega = _point3(angular_velocity, "Linear: angular_velocity")
+        self.t0 = _float(t0, "Linear: t0")
+        self._spin = bool(np.any(self.omega != 0.0))
+        self._p, self._v = self.p0.tolist(), self.v.tolist()
+
+    def state(self, t):
+        dt = t - self.t0
+        R = exp_so3(self.omega * dt) @ self.R0 if self._spin else self.R0
+        (px, py, pz), (vx, vy, vz) = self._p, self._v
+        return MotionState(
+            R,
+            np.array([px + vx * dt, py + vy * dt, pz + vz * dt]),
+            self.v,
+            self.omega,
+            _ZERO3,
+            _ZERO3,
+        )
+
+
+def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit e1, e2 with (e1, e2, axis) right-handed; e1 is world x made orthogonal to axis."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = helper - (helper @ axis) * axis
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(axis, e1)
+
+
+@_register("circular")
+class Circular(Motion):
+    """Uniform circular motion about ``center`` [m] in the plane normal to ``axis``.
+
+    p(t) = c + r (cos th e1 + sin th e2), th = angular_speed t + phase [rad], with e1 the
+    world x axis made orthogonal to ``axis`` (world y if x is nearly parallel to it). With
+    ``spin=True`` the frame also turns: R(t) = Rot(axis, angular_speed t) R0.
+    """
+
+    def __init__(
+        self,
+        center=(0.0, 0.0, 0.0),
+        radius: float = 1.0,
+        angular_speed: float = 1.0,
+        axis=(0.0, 0.0, 1.0),
+        phase: float = 0.0,
+        rotation=None,
+        spin: bool = False,
+    ):
+        self.c = _point3(center, "Circular: center")
+        self.radius = _float(radius, "Circular: radius")
+        if self.radius < 0.0:
+            raise ShapeError(f"Circular: radius must be >= 0, got {radius!r}")
+        self.w = _float(angular_speed, "Circular: angular_speed")
+        ax = _point3(axis, "Circular: axis")
+        if np.linalg.norm(ax) < 1e-12:
+            raise ShapeError("Circular: axis must be non-zero")
+        self.axis = ax / np.linalg.norm(ax)
+        self.phase = _float(phase, "Circular: phase")
+        self.R0 = as_rotation(rotation, "Circular: rotation")
+        self.spin = bool(spin)
+        self.e1, self.e2 = _perpendicular_basis(self.axis)
+        self._e1, self._e2, self._c = self.e1.tolist(), self.e2.tolist(), self.c.tolist()
+
+    def state(self, t):
+        th = self.w * t + self.phase
+        c, s = math.cos(th), math.sin(th)
+        r, w = self.radius, self.w
+        (e1x, e1y, e1z), (e2x, e2y, e2z) = self._e1, self._e2
+        cx, cy, cz = self._c
+        ux, uy, uz = c * e1x + s * e2x, c * e1y + s * e2y, c * e1z + s * e2z  # radial
+        tx, ty, tz = c * e2x - s * e1x, c * e2y - s * e1y, c * e2z - s * e1z  # tangential
+        rw, rww = r * w, -r * w * w
+        p = np.array([cx + r * ux, cy + r * uy, cz + r * uz])
+        v = np.array([rw * tx, rw * ty, rw * tz])
+        a = np.array([rww * ux, rww * uy, rww * uz])
+        if self.spin:
+            R = exp_so3(self.axis * (w * t)) @ self.R0
+            return MotionState(R, p, v, w * self.axis, a, _ZERO3)
+        return MotionState(self.R0, p, v, _ZERO3, a, _ZERO3)
+
+
+@_register("oscillating")
+class Oscillating(Motion):
+    """Harmonic translation: p(t) = c + amplitude sin(2 pi frequency t + phase).
+
+    ``amplitude`` [m] per axis, ``frequency`` [Hz], ``phase`` [rad]; constant ``rotation``.
+    """
+
+    def __init__(
+        self,
+        center=(0.0, 0.0, 0.0),
+        amplitude=(0.1, 0.0, 0.0),
+        frequency: float = 1.0,
+        phase: float = 0.0,
+        rotation=None,
+    ):
+        self.c = _point3(center, "Oscillating: center")
+        self.A = _point3(amplitude, "Oscillating: amplitude")
+        self.f = _float(frequency, "Oscillating: frequency")
+        if self.f < 0.0:
+            raise ShapeError(f"Oscillating: frequency must be >= 0, got {frequency!r}")
+        self.phase = _float(phase, "Oscillating: phase")
+        self.R0 = as_rotation(rotation, "Oscillating: rotation")
+        self._c, self._A = self.c.tolist(), self.A.tolist()
+
+    def state(self, t):
+        w = 2.0 * math.pi * self.f
+        th = w * t + self.phase
+        s, c = math.sin(th), math.cos(th)
+        (cx, cy, cz), (ax, ay, az) = self._c, self._A
+        wc, ws = w * c, -w * w * s
+        return MotionState(
+            self.R0,
+            np.array([cx + ax * s, cy + ay * s, cz + az * s]),
+            np.array([ax * wc, ay * wc, az * wc]),
+            _ZERO3,
+            np.array([ax * ws, ay * ws, az * ws]),
+            _ZERO3,
+        )
+
+
+@_register("waypoints")
+class Waypoints(Motion):
+    """Smooth passage through ``points`` [m] at ``times`` [s]: a clamped cubic spline.
+
+    Twice continuously differentiable, at rest at the first and last waypoints, held there
+    before ``times[0]`` and after ``times[-1]``. Constant ``rotation``.
+    """
+
+    def __init__(self, points, times, rotation=None):
+        try:
+            P = np.asarray(points, dtype=float)
+            T = np.asarray(times, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError("Waypoints: points and times must be numbers") from exc
+        if P.ndim != 2 or P.shape[1] not in (2, 3) or P.shape[0] < 2:
+            raise ShapeError(
+                f"Waypoints: points must be a list of >= 2 points of 2 or 3 "
+                f"numbers, got shape {P.shape}"
+            )
+        if T.shape != (P.shape[0],):
+            raise ShapeError(
+                f"Waypoints: times must have one entry per point ({P.shape[0]}), "
+                f"got shape {T.shape}"
+            )
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(T))):
+            raise ShapeError("Waypoints: points and times must be finite")
+        if np.any(np.diff(T) <= 0.0):
+            raise ShapeError("Waypoints: times must be strictly increasing")
+        if P.shape[1] == 2:
+            P = np.concatenate([P, np.zeros((P.shape[0], 1))], axis=1)
+        self.points, self.times = P, T
+        self.R0 = as_rotation(rotation, "Waypoints: rotation")
+        self._M = self._second_derivatives(P, T)
+
+    @staticmethod
+    def _second_derivatives(P, T):
+        """Second derivatives at the knots of the cubic spline with zero end velocities."""
+        n = P.shape[0]
+        h = np.diff(T)
+        A = np.zeros((n, n))
+        rhs = np.zeros((n, P.shape[1]))
+        slopes = np.diff(P, axis=0) / h[:, None]
+        A[0, 0], A[0, 1] = 2.0 * h[0], h[0]
+        rhs[0] = 6.0 * slopes[0]
+        A[-1, -2], A[-1, -1] = h[-1], 2.0 * h[-1]
+        rhs[-1] = -6.0 * slopes[-1]
+        for i in range(1, n - 1):
+            A[i, i - 1], A[i, i], A[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
+            rhs[i] = 6.0 * (slopes[i] - slopes[i - 1])
+        return np.linalg.solve(A, rhs)
+
+    def state(self, t):
+        T, P, M = self.times, self.points, self._M
+        if t <= T[0]:
+            return _static_state(self.R0, P[0].copy())
+        if t >= T[-1]:
+            return _static_state(self.R0, P[-1].copy())
+        i = int(np.searchsorted(T, t, side="right")) - 1
+        h = T[i + 1] - T[i]
+        a, b = (T[i + 1] - t) / h, (t - T[i]) / h
+        p = a * P[i] + b * P[i + 1] + ((a**3 - a) * M[i] + (b**3 - b) * M[i + 1]) * h * h / 6.0
+        v = (P[i + 1] - P[i]) / h + (-(3 * a * a - 1) * M[i] + (3 * b * b - 1) * M[i + 1]) * h / 6.0
+        acc = a * M[i] + b * M[i + 1]
+        return MotionState(self.R0, p, v, _ZERO3, acc, _ZERO3)
+
+
+@_register("link")
+class LinkMotion(Motion):
+    """A frame carried by a robot link (so the leader's links are obstacles).
+
+    Two ways to feed it, without importing escort.robot:
+
+    - ``provider``: a callable ``provider(t) -> (pose (4, 4), twist (6,), accel (6,))``, called
+      at every :meth:`state`; twist ``[v; omega]`` and accel ``[a; alpha]`` in world axes, v
+      the velocity of the frame origin;
+    - :meth:`set_state`, called by the simulator once per step before the distances are
+      computed; :meth:`state` then returns the last state set, whatever ``t``.
+    """
+
+    def __init__(self, provider: Callable | None = None, pose=None):
+        if provider is not None and not callable(provider):
+            raise ShapeError(f"LinkMotion: provider must be callable, got {provider!r}")
+        self.provider = provider
+        self._state: MotionState | None = None
+        if pose is not None:
+            self.set_state(pose)
+
+    def set_state(self, pose, twist=None, accel=None) -> None:
+        """Set the link frame's pose (4x4), twist (6,) and acceleration (6,) (default zero)."""
+        T = np.asarray(pose, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ShapeError(f"LinkMotion: pose must be a finite 4x4 matrix, got shape {T.shape}")
+        tw = np.zeros(6) if twist is None else np.asarray(twist, dtype=float).reshape(6)
+        ac = np.zeros(6) if accel is None else np.asarray(accel, dtype=float).reshape(6)
+        self._state = MotionState(T[:3, :3].copy(), T[:3, 3].copy(), tw[:3], tw[3:], ac[:3], ac[3:])
+
+    def state(self, t):
+        if self.provider is not None:
+            pose, twist, accel = self.provider(t)
+            self.set_state(pose, twist, accel)
+        if self._state is None:
+            raise ShapeError("LinkMotion: no state yet; give a provider or call set_state()")
+        return self._state

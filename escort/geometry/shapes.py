@@ -1,0 +1,486 @@
+"""Implicit primitives beta(x) (thesis 4.1): sphere, ellipsoid, box, half-space, cylinder,
+capsule and superellipsoid, each in 3-D or (where it makes sense) as a planar prism.
+
+Every primitive is placed in its shape frame by ``center`` [m] and ``rotation`` (see
+:func:`escort.geometry.pose.as_rotation`; planar shapes take an angle [rad] about z) and is
+evaluated in a *canonical* frame (centred, axis-aligned) by a class-level function that works
+on stacked parameters, so that the distance estimator evaluates all primitives of one kind in
+one vectorized call. Lengths are in metres.
+
+The dimension of a primitive follows its parameters: a 2-element ``center`` makes a planar
+shape (circle, ellipse, rectangle, superellipse, stadium, line), a prism along z.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from escort.errors import ShapeError
+from escort.geometry.base import Shape, as_positive, register_shape
+from escort.geometry.pose import as_point, as_rotation
+from escort.geometry.rfunctions import r_combine
+
+__all__ = [
+    "Box",
+    "Capsule",
+    "Cylinder",
+    "Ellipsoid",
+    "HalfSpace",
+    "Primitive",
+    "Sphere",
+    "Superellipse",
+    "Superellipsoid",
+]
+
+_PLANE_MASK = np.array([1.0, 1.0, 0.0])
+_SOLID_MASK = np.ones(3)
+
+
+def _embed(v: np.ndarray) -> np.ndarray:
+    """A 2- or 3-vector as a 3-vector (z = 0 for planar data)."""
+    return v if v.shape[0] == 3 else np.array([v[0], v[1], 0.0])
+
+
+def _diag(d: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
+    """Diagonal matrices ``(*lead, 3, 3)`` from diagonals broadcastable to ``(*lead, 3)``."""
+    d = np.broadcast_to(d, (*lead, 3))
+    out = np.zeros((*lead, 3, 3))
+    out[..., 0, 0], out[..., 1, 1], out[..., 2, 2] = d[..., 0], d[..., 1], d[..., 2]
+    return out
+
+
+class Primitive(Shape):
+    """A shape with closed-form canonical evaluation, placed by ``center`` and ``rotation``.
+
+    Subclasses fill ``self._arr`` (parameter arrays) and implement :meth:`_canonical`; the
+    estimator stacks ``_arr`` over all primitives with the same :meth:`_key`.
+    """
+
+    center: np.ndarray  # (3,) [m] in the shape frame
+    rotation: np.ndarray  # (3, 3)
+
+    def _place(self, center, rotation, dims=(2, 3)) -> None:
+        c = as_point(center, f"{type(self).__name__}: center", dims)
+        self.dim = int(c.shape[0])
+        self.center = _embed(c)
+        R = as_rotation(rotation, f"{type(self).__name__}: rotation")
+        if self.dim == 2 and not (abs(R[2, 2] - 1.0) < 1e-9):
+            raise ShapeError(
+                f"{type(self).__name__}: rotation of a planar shape must be a "
+                "rotation about z (give an angle [rad])"
+            )
+        self.rotation = R
+        self._mask = _PLANE_MASK if self.dim == 2 else _SOLID_MASK
+
+    def _key(self) -> tuple:
+        """Primitives with equal keys share one vectorized evaluation in the estimator."""
+        return (type(self), self.dim)
+
+    @classmethod
+    def _canonical(cls, key: tuple, arr: dict, z: np.ndarray, order: int):
+        """beta, gradient, Hessian in the canonical frame for stacked parameters ``arr``."""
+        raise NotImplementedError
+
+    @classmethod
+    def _canonical_pieces(cls, key: tuple, arr: dict, z: np.ndarray, order: int):
+        """Pieces (see :meth:`Shape._eval_pieces`) in the canonical frame; one by default."""
+        b, g, h = cls._canonical(key, arr, z, order)
+        return b[..., None], g[..., None, :], None if h is None else h[..., None, :, :]
+
+    def canonical_bound(self) -> tuple[np.ndarray, float]:
+        """Bounding sphere (centre (3,), radius) in the canonical frame."""
+        return np.zeros(3), self._radius
+
+    def bounding_sphere(self):
+        c, r = self.canonical_bound()
+        return self.center + self.rotation @ c, r
+
+    def _eval(self, x, order):
+        R = self.rotation
+        z = (x - self.center) @ R
+        b, g, h = self._canonical(self._key(), self._arr, z, order)
+        g = g @ R.T
+        if h is not None:
+            h = R @ h @ R.T
+        return b, g, h
+
+    def _eval_pieces(self, x, order):
+        R = self.rotation
+        z = (x - self.center) @ R
+        b, G, H = self._canonical_pieces(self._key(), self._arr, z, order)
+        G = G @ R.T
+        if H is not None:
+            H = R @ H @ R.T
+        return b, G, H
+
+
+# ---------------------------------------------------------------------------------- sphere
+@register_shape("sphere")
+class Sphere(Primitive):
+    """Ball (or disc, planar) of ``radius`` [m] at ``center``: beta = |x - c|^2 - r^2 (4.1).
+
+    The squared form is the thesis's; beta is zero only on the boundary and the gradient
+    2 (x - c) points out of the ball. The estimator measures spheres in closed form.
+    """
+
+    def __init__(self, center=(0.0, 0.0, 0.0), radius: float = 1.0):
+        self._place(center, None)
+        self.radius = as_positive(radius, "Sphere: radius")
+        self._radius = self.radius
+        self._arr = {
+            "w": self._mask,
+            "r2": np.float64(self.radius**2),
+            "H": np.diag(2.0 * self._mask),
+        }
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        w = arr["w"]
+        g = 2.0 * w * z
+        b = 0.5 * np.einsum("...i,...i->...", g, z) - arr["r2"]
+        h = np.broadcast_to(arr["H"], (*z.shape, 3)) if order >= 2 else None
+        return b, g, h
+
+    def __repr__(self):
+        return f"Sphere(center={self.center[: self.dim].tolist()}, radius={self.radius})"
+
+
+# ---------------------------------------------------------------------------------- ellipsoid
+@register_shape("ellipsoid")
+class Ellipsoid(Primitive):
+    """Ellipsoid (or ellipse) with semi-axes ``radii`` [m]: beta = sum (z_i / a_i)^2 - 1.
+
+    ``z = R^T (x - c)`` are the coordinates along the principal axes, the columns of
+    ``rotation``.
+    """
+
+    def __init__(self, center=(0.0, 0.0, 0.0), radii=(1.0, 1.0, 1.0), rotation=None):
+        self._place(center, rotation)
+        a = as_point(radii, "Ellipsoid: radii", (self.dim,))
+        if np.any(a <= 0.0):
+            raise ShapeError(f"Ellipsoid: radii must be positive, got {a.tolist()}")
+        self.radii = a
+        a3 = _embed(a) + (0.0 if self.dim == 3 else np.array([0.0, 0.0, 1.0]))
+        self._radius = float(a.max())
+        self._arr = {"inv_a2": self._mask / a3**2, "H": np.diag(2.0 * self._mask / a3**2)}
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        g = 2.0 * arr["inv_a2"] * z
+        b = 0.5 * np.einsum("...i,...i->...", g, z) - 1.0
+        h = np.broadcast_to(arr["H"], (*z.shape, 3)) if order >= 2 else None
+        return b, g, h
+
+    def __repr__(self):
+        return f"Ellipsoid(center={self.center[: self.dim].tolist()}, radii={self.radii.tolist()})"
+
+
+# ---------------------------------------------------------------------------------- box
+@register_shape("box")
+class Box(Primitive):
+    """Box (or rectangle) with ``half_extents`` [m]: the R-function intersection of slabs.
+
+    ``form="abs"`` (default) uses the slabs of example 1, beta_i = |z_i| - h_i; ``"squared"``
+    those of (4.27)-(4.28), beta_i = z_i^2 - h_i^2. Either way beta = Z1(beta_1, Z1(beta_2,
+    beta_3)) by (4.4)-(4.5) with the gradient (4.24)-(4.26); the boundary is the same box.
+    (The thesis's w and h in (4.27)-(4.28) are half extents, see docs/errata.md.)
+    """
+
+    def __init__(
+        self, center=(0.0, 0.0, 0.0), half_extents=(0.5, 0.5, 0.5), rotation=None, form: str = "abs"
+    ):
+        self._place(center, rotation)
+        h = as_point(half_extents, "Box: half_extents", (self.dim,))
+        if np.any(h <= 0.0):
+            raise ShapeError(f"Box: half_extents must be positive, got {h.tolist()}")
+        if form not in ("abs", "squared"):
+            raise ShapeError(f"Box: form must be 'abs' or 'squared', got {form!r}")
+        self.half_extents = h
+        self.form = form
+        self._radius = float(np.linalg.norm(h))
+        self._arr = {"h": _embed(h)}
+
+    def _key(self):
+        return (type(self), self.dim, self.form)
+
+    @classmethod
+    def _canonical_pieces(cls, key, arr, z, order):
+        _, dim, form = key
+        h = arr["h"]
+        if form == "abs":
+            slabs = np.abs(z[..., :dim]) - h[..., :dim]
+            dslab = np.sign(z[..., :dim])
+        else:
+            slabs = z[..., :dim] ** 2 - h[..., :dim] ** 2
+            dslab = 2.0 * z[..., :dim]
+        G = np.zeros((*slabs.shape, 3))
+        H = np.zeros((*slabs.shape, 3, 3)) if order >= 2 else None
+        for i in range(dim):
+            G[..., i, i] = dslab[..., i]
+            if H is not None and form == "squared":
+                H[..., i, i, i] = 2.0
+        return slabs, G, H
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        return r_combine(*cls._canonical_pieces(key, arr, z, order))
+
+    def __repr__(self):
+        return (
+            f"Box(center={self.center[: self.dim].tolist()}, "
+            f"half_extents={self.half_extents.tolist()}, form={self.form!r})"
+        )
+
+
+# ---------------------------------------------------------------------------------- half-space
+@register_shape("halfspace")
+class HalfSpace(Primitive):
+    """The solid {x : normal . x < offset} (a floor, a wall): beta = (n . x - offset) / |n|.
+
+    ``normal`` (2 or 3 numbers) points out of the obstacle, into free space; with a unit
+    normal, ``offset`` [m] is the signed distance of the boundary plane from the origin along
+    it. Both are divided by |normal| (attributes ``unit_normal`` and ``offset``), so beta is the
+    exact signed distance. This is coal's ``Halfspace(n, d)`` convention.
+    """
+
+    def __init__(self, normal=(0.0, 0.0, 1.0), offset: float = 0.0):
+        n = as_point(normal, "HalfSpace: normal")
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-12:
+            raise ShapeError("HalfSpace: normal must be non-zero")
+        try:
+            off = float(offset)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(f"HalfSpace: offset must be a number, got {offset!r}") from exc
+        if not math.isfinite(off):
+            raise ShapeError(f"HalfSpace: offset must be finite, got {offset!r}")
+        self.dim = int(n.shape[0])
+        self.unit_normal = _embed(n / norm)
+        self.offset = off / norm
+        self.center = np.zeros(3)
+        self.rotation = np.eye(3)
+        self._mask = _PLANE_MASK if self.dim == 2 else _SOLID_MASK
+        self._radius = math.inf
+        self._arr = {"n": self.unit_normal, "d": np.float64(self.offset)}
+
+    def canonical_bound(self):
+        return self.unit_normal * self.offset, math.inf
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        n = arr["n"]
+        b = np.sum(n * z, axis=-1) - arr["d"]
+        g = np.broadcast_to(n, z.shape).copy()
+        h = np.zeros((*z.shape, 3)) if order >= 2 else None
+        return b, g, h
+
+    def _eval(self, x, order):  # identity frame
+        return self._canonical(self._key(), self._arr, x, order)
+
+    def __repr__(self):
+        return f"HalfSpace(normal={self.unit_normal[: self.dim].tolist()}, offset={self.offset})"
+
+
+# ---------------------------------------------------------------------------------- cylinder
+@register_shape("cylinder")
+class Cylinder(Primitive):
+    """Solid circular cylinder along the local z axis: ``radius``, ``half_length`` [m].
+
+    beta = Z1(rho - r, |z| - h) with rho = sqrt(x^2 + y^2): the intersection (4.5) of an
+    infinite round bar and a slab. 3-D only (a planar cylinder is a :class:`Box`).
+    """
+
+    def __init__(
+        self, center=(0.0, 0.0, 0.0), radius: float = 0.5, half_length: float = 0.5, rotation=None
+    ):
+        self._place(center, rotation, dims=(3,))
+        self.radius = as_positive(radius, "Cylinder: radius")
+        self.half_length = as_positive(half_length, "Cylinder: half_length")
+        self._radius = math.hypot(self.radius, self.half_length)
+        self._arr = {"r": np.float64(self.radius), "h": np.float64(self.half_length)}
+
+    @classmethod
+    def _canonical_pieces(cls, key, arr, z, order):
+        r, hl = arr["r"], arr["h"]
+        rho = np.sqrt(z[..., 0] ** 2 + z[..., 1] ** 2)
+        ok = rho > 0.0
+        rho_s = np.where(ok, rho, 1.0)
+        b = np.stack([rho - r, np.abs(z[..., 2]) - hl], axis=-1)
+        G = np.zeros((*z.shape[:-1], 2, 3))
+        G[..., 0, 0] = np.where(ok, z[..., 0] / rho_s, 0.0)
+        G[..., 0, 1] = np.where(ok, z[..., 1] / rho_s, 0.0)
+        G[..., 1, 2] = np.sign(z[..., 2])
+        H = None
+        if order >= 2:
+            # Hessian of rho: (I2 - e e^T) / rho, bounded near the axis (used as a metric only).
+            rho_c = np.maximum(rho, 1e-6 * r)
+            ex, ey = z[..., 0] / rho_c, z[..., 1] / rho_c
+            H = np.zeros((*z.shape[:-1], 2, 3, 3))
+            H[..., 0, 0, 0] = (1.0 - ex * ex) / rho_c
+            H[..., 0, 1, 1] = (1.0 - ey * ey) / rho_c
+            H[..., 0, 0, 1] = H[..., 0, 1, 0] = -ex * ey / rho_c
+        return b, G, H
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        return r_combine(*cls._canonical_pieces(key, arr, z, order))
+
+    def __repr__(self):
+        return (
+            f"Cylinder(center={self.center.tolist()}, radius={self.radius}, "
+            f"half_length={self.half_length})"
+        )
+
+
+# ---------------------------------------------------------------------------------- capsule
+@register_shape("capsule")
+class Capsule(Primitive):
+    """Capsule: the points within ``radius`` [m] of the segment ``p0``-``p1`` (shape frame).
+
+    beta = dist(x, segment) - radius, the exact signed distance. Planar capsules (2-D points)
+    are stadium prisms. The robot's links and the leader's links are capsules; the estimator
+    measures capsule obstacles in closed form (segment-segment).
+    """
+
+    def __init__(self, p0=(0.0, 0.0, 0.0), p1=(0.0, 0.0, 1.0), radius: float = 0.05):
+        a = as_point(p0, "Capsule: p0")
+        b = as_point(p1, "Capsule: p1", (a.shape[0],))
+        self.dim = int(a.shape[0])
+        self.p0, self.p1 = _embed(a), _embed(b)
+        self.radius = as_positive(radius, "Capsule: radius")
+        self.center = np.zeros(3)
+        self.rotation = np.eye(3)
+        self._mask = _PLANE_MASK if self.dim == 2 else _SOLID_MASK
+        u = self.p1 - self.p0
+        uu = float(u @ u)
+        self.length = math.sqrt(uu)
+        if self.length > 1e-12:
+            helper = (
+                np.array([1.0, 0.0, 0.0])
+                if abs(u[0]) < 0.9 * self.length
+                else np.array([0.0, 1.0, 0.0])
+            )
+            perp = np.cross(u, helper) if self.dim == 3 else np.array([-u[1], u[0], 0.0])
+        else:
+            perp = np.array([1.0, 0.0, 0.0])
+        perp = perp / np.linalg.norm(perp)
+        self._radius = 0.5 * self.length + self.radius
+        self._arr = {
+            "p0": self.p0,
+            "u": u,
+            "uu": np.float64(uu),
+            "r": np.float64(self.radius),
+            "perp": perp,
+            "w": self._mask,
+        }
+
+    def canonical_bound(self):
+        return 0.5 * (self.p0 + self.p1), self._radius
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        p0, u, uu, w = arr["p0"], arr["u"], arr["uu"], arr["w"]
+        uu_ok = uu > 1e-24
+        s_raw = np.sum((z - p0) * u, axis=-1) / np.where(uu_ok, uu, 1.0)
+        s = np.where(uu_ok, np.clip(s_raw, 0.0, 1.0), 0.0)
+        d = (z - p0 - s[..., None] * u) * w
+        rho = np.sqrt(np.sum(d * d, axis=-1))
+        ok = rho > 1e-15
+        g = np.where(
+            ok[..., None],
+            d / np.where(ok, rho, 1.0)[..., None],
+            np.broadcast_to(arr["perp"], z.shape),
+        )
+        b = rho - arr["r"]
+        hess = None
+        if order >= 2:
+            rho_c = np.maximum(rho, 1e-6 * arr["r"])
+            lead = z.shape[:-1]
+            eye = _diag(w, lead)
+            interior = (s_raw > 0.0) & (s_raw < 1.0) & uu_ok
+            uh = u / np.sqrt(np.where(uu_ok, uu, 1.0))[..., None] * interior[..., None]
+            hess = eye - g[..., :, None] * g[..., None, :] - uh[..., :, None] * uh[..., None, :]
+            hess = hess / rho_c[..., None, None]
+        return b, g, hess
+
+    def _eval(self, x, order):  # identity frame
+        return self._canonical(self._key(), self._arr, x, order)
+
+    def __repr__(self):
+        return (
+            f"Capsule(p0={self.p0[: self.dim].tolist()}, p1={self.p1[: self.dim].tolist()}, "
+            f"radius={self.radius})"
+        )
+
+
+# ---------------------------------------------------------------------------------- superellipsoid
+@register_shape("superellipsoid")
+class Superellipsoid(Primitive):
+    """Superellipsoid (superellipse when planar) of semi-axes ``radii`` and ``exponent`` e.
+
+    beta = (sum |z_i / a_i|^e)^(1/e) - 1, the e-norm form of |x/a|^e + |y/b|^e (+ |z/c|^e) = 1
+    (figure 4.10): same boundary, but homogeneous of degree one, so beta grows like a distance
+    and the estimator's Newton projection converges fast. ``exponent >= 2`` (2 is the
+    ellipsoid; large exponents approach the box) keeps beta convex and twice differentiable.
+    """
+
+    def __init__(
+        self, center=(0.0, 0.0, 0.0), radii=(1.0, 1.0, 1.0), exponent: float = 4.0, rotation=None
+    ):
+        self._place(center, rotation)
+        a = as_point(radii, f"{type(self).__name__}: radii", (self.dim,))
+        if np.any(a <= 0.0):
+            raise ShapeError(f"{type(self).__name__}: radii must be positive, got {a.tolist()}")
+        e = as_positive(exponent, f"{type(self).__name__}: exponent")
+        if e < 2.0 or e > 100.0:
+            raise ShapeError(f"{type(self).__name__}: exponent must be in [2, 100], got {e}")
+        self.radii = a
+        self.exponent = e
+        a3 = _embed(a) + (0.0 if self.dim == 3 else np.array([0.0, 0.0, 1.0]))
+        self._radius = float(np.linalg.norm(a))
+        self._arr = {"inv_a": self._mask / a3, "e": np.float64(e)}
+
+    @classmethod
+    def _canonical(cls, key, arr, z, order):
+        inv_a, e = arr["inv_a"], arr["e"]
+        y = np.abs(z * inv_a)
+        m = np.max(y, axis=-1)
+        m_ok = m > 0.0
+        m_s = np.where(m_ok, m, 1.0)
+        e_ = np.asarray(e)[..., None]
+        ratio = y / m_s[..., None]
+        N = m * np.sum(ratio**e_, axis=-1) ** (1.0 / np.asarray(e))
+        N_s = np.where(m_ok, N, 1.0)
+        t = y / N_s[..., None]  # in [0, 1]
+        q = t ** (e_ - 1.0) * np.sign(z)
+        b = N - 1.0
+        g = np.where(m_ok[..., None], q * inv_a, 0.0)
+        hess = None
+        if order >= 2:
+            qa = g
+            coef = ((np.asarray(e) - 1.0) / N_s)[..., None, None]
+            d = t ** (e_ - 2.0) * inv_a * inv_a
+            hess = coef * (_diag(d, z.shape[:-1]) - qa[..., :, None] * qa[..., None, :])
+            hess = np.where(m_ok[..., None, None], hess, 0.0)
+        return b, g, hess
+
+    def __repr__(self):
+        return (
+            f"{type(self).__name__}(center={self.center[: self.dim].tolist()}, "
+            f"radii={self.radii.tolist()}, exponent={self.exponent})"
+        )
+
+
+@register_shape("superellipse")
+class Superellipse(Superellipsoid):
+    """The planar superellipse |x/a|^e + |y/b|^e = 1 of figure 4.10 (a prism along z)."""
+
+    def __init__(self, center=(0.0, 0.0), radii=(1.0, 0.2), exponent: float = 4.0, rotation=None):
+        if np.asarray(center).shape != (2,):
+            raise ShapeError(f"Superellipse: center must be 2 numbers, got {center!r}")
+        super().__init__(center, radii, exponent, rotation)
+
+    def _key(self):
+        return (Superellipsoid, self.dim)
