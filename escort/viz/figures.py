@@ -156,6 +156,8 @@ def save_figure(
             path = out_dir / f"{name}.{fmt}"
             atomic_write(path, data)
             paths.append(path)
+            # The layout is done: keep it for the next formats (a third of the time).
+            fig.set_layout_engine("none")
     return tuple(paths)
 
 
@@ -336,8 +338,8 @@ def fig_errors(run: RunData) -> Figure | None:
             label="within rho0 of an obstacle",
         )
     ax.set_ylabel("position error [mm]")
-    ax.set_ylim(bottom=0)
-    ax.set_title("Synchronization errors")
+    _error_scale(ax, e * 1e3)
+    ax.set_title("Synchronization errors" + (" (log scale)" if ax.get_yscale() == "log" else ""))
     _legend(ax, loc="upper right")
     if two:
         ax = axs[1]
@@ -360,12 +362,25 @@ def fig_errors(run: RunData) -> Figure | None:
                 label="|Phi_e| (roll-pitch-yaw, 5.13)",
             )
         ax.set_ylabel("orientation error [rad]")
-        ax.set_ylim(bottom=0)
+        _error_scale(ax, run.log["orientation_error_angle"])
         _legend(ax, loc="upper right")
     for ax in axs:
         _time_axis(ax, t)
     axs[-1].set_xlabel("time [s]")
     return fig
+
+
+def _error_scale(ax, values: np.ndarray) -> None:
+    """Log scale when an error spans more than two decades (a converging run), else 0-based."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    top = float(v.max()) if v.size else 0.0
+    late = float(np.median(v[len(v) // 2 :])) if v.size else 0.0
+    if top > 0 and 0 < late < top / 100:
+        ax.set_yscale("log")
+        ax.set_ylim(max(float(v[v > 0].min()), top * 1e-7) * 0.5, top * 2)
+    else:
+        ax.set_ylim(bottom=0)
 
 
 def fig_det_j(run: RunData) -> Figure | None:
@@ -492,9 +507,11 @@ def fig_repulsive_force(run: RunData) -> Figure | None:
 def _torque_limits(run: RunData, nf: int) -> np.ndarray:
     """Follower torque limits [N m]: scene.json, else the robot model, else saturated |tau|."""
     scene = run.robot_scene("follower")
-    for key in ("effort_limit", "torque_limit", "tau_max"):
-        if key in scene:
-            lim = np.broadcast_to(np.asarray(scene[key], dtype=float), (nf,)).copy()
+    for key in ("torque_limits", "effort_limit", "torque_limit", "tau_max"):
+        if scene.get(key) is not None:
+            raw = np.atleast_1d(np.asarray(scene[key], dtype=object))
+            vals = np.array([np.inf if v is None else float(v) for v in raw], dtype=float)
+            lim = np.broadcast_to(vals, (nf,)).copy()
             return np.where(lim > 0, lim, np.inf)
     lim = np.full(nf, np.inf)
     try:

@@ -71,9 +71,11 @@ class _Metric:
 _METRICS = (
     _Metric("duration_s", "simulated time", "s"),
     _Metric("steps", "control steps", "-"),
+    _Metric("dt_s", "control period dt", "ms", 1e3),
     _Metric("interrupted", "interrupted", "-"),
     _Metric("nan_steps", "non-finite steps", "-"),
     _Metric("real_time_factor", "real-time factor", "×"),
+    _Metric("wall_time_s", "wall time", "s"),
     _Metric("rms_position_error_m", "RMS position error |e|", "mm", 1e3, "Tracking"),
     _Metric("final_position_error_m", "final position error (last 1 s)", "mm", 1e3, "Tracking"),
     _Metric("rms_orientation_error_rad", "RMS orientation error", "rad", 1.0, "Tracking"),
@@ -112,7 +114,7 @@ def _fmt(value, scale: float = 1.0) -> str:
 
 def _summary_rows(summary: dict) -> str:
     rows = []
-    known = {m.key for m in _METRICS} | {"scenario"}
+    known = {m.key for m in _METRICS} | {"scenario", "stop_reason"}
     group = None
     for m in _METRICS:
         if m.key not in summary:
@@ -145,6 +147,10 @@ def _badges(summary: dict) -> str:
         out.append('<span class="badge warn">interrupted</span>')
     elif summary:
         out.append('<span class="badge">completed</span>')
+    if summary.get("stop_reason"):
+        out.append(
+            f'<span class="badge warn">stopped: {html.escape(str(summary["stop_reason"]))}</span>'
+        )
     if summary.get("nan_steps"):
         out.append(f'<span class="badge warn">{int(summary["nan_steps"])} non-finite steps</span>')
     if summary.get("collision_steps"):
@@ -261,8 +267,7 @@ _LEGEND = """
 <div class="legend" aria-label="legend">
   <div><span class="swatch" style="background:#e6550d"></span>follower
     <span class="swatch" style="background:#1f77b4;opacity:.85"></span>leader</div>
-  <div><span class="swatch" style="background:#8c8c8c;opacity:.6"></span>obstacle
-    <span class="swatch dot" style="background:#d62728"></span>reference</div>
+  <div>__OBSTACLE__<span class="swatch dot" style="background:#d62728"></span>reference</div>
   __LINES__
 </div>
 """
@@ -284,7 +289,12 @@ def _page(run: RunData, infos: Sequence[FigureInfo], meta: dict, blob: bytes) ->
         if meta.get("lines")
         else ""
     )
-    legend = _LEGEND.replace("__LINES__", lines_legend)
+    obstacle = (
+        '<span class="swatch" style="background:#8c8c8c;opacity:.6"></span>obstacle'
+        if meta.get("obstacles")
+        else ""
+    )
+    legend = _LEGEND.replace("__LINES__", lines_legend).replace("__OBSTACLE__", obstacle)
     title = html.escape(run.name)
     planar = " <small>planar</small>" if run.planar else ""
     scenario = (

@@ -79,9 +79,13 @@ class _Session:
         self.page.close()
 
 
-@pytest.mark.parametrize("name", ["3d", "planar"])
-def test_report_in_chromium(browser, reports, name):
-    path, _ = reports[name]
+@pytest.mark.parametrize("name", ["3d", "planar", "real"])
+def test_report_in_chromium(browser, request, name):
+    """Synthetic 3-D and planar runs (obstacles, lines) and a real flagship run."""
+    if name == "real":
+        path = request.getfixturevalue("real_report")
+    else:
+        path, _ = request.getfixturevalue("reports")[name]
     s = _Session(browser, path)
     try:
         page = s.page
@@ -97,7 +101,7 @@ def test_report_in_chromium(browser, reports, name):
 
         # moving the time slider changes the scene
         frames = page.evaluate("window.escortReplay.frames")
-        assert frames > 50
+        assert frames > 50 if name != "real" else frames > 30
         slider = page.locator("#time-slider")
         slider.fill(str(frames - 1))
         assert page.evaluate("window.escortReplay.frame") == frames - 1
