@@ -1212,7 +1212,7 @@ def scalar_response_figure(
         for label, y in responses.items():
             _plot(ax, t, np.asarray(y, dtype=float), label=label)
         if obstacle is not None:
-            ax.axhline(obstacle, color=COLORS["collision"], lw=1.2, label="obstacle")
+            ax.axhline(obstacle, color="#444444", lw=1.8, label="obstacle boundary")
             ax.axhspan(obstacle, obstacle + 1e3, color=COLORS["obstacle"], alpha=0.15, lw=0)
         if reference is not None:
             ax.axhline(reference, color=COLORS["reference"], ls="--", lw=1.0, label="reference x_d")

@@ -196,7 +196,7 @@ def test_scalar_response_figure(tmp_path):
     (svg,) = save_figure(fig, tmp_path, "fig6_5", ("svg",))
     text = svg.read_text()
     assert "time to collision (5.4)" in text
-    assert "obstacle" in text
+    assert "obstacle boundary" in text
 
 
 def test_write_run_figures_accepts_a_path_and_a_run(run3d, tmp_path):

@@ -214,7 +214,7 @@
     // closest-point lines: thin cylinders coloured by distance
     const lineGroup = new THREE.Group();
     const lineMeshes = [];
-    const lineThickness = Math.max(radius * 0.004, 0.006);
+    const lineThickness = Math.max(radius * 0.005, 0.008);
     const cyl = new THREE.CylinderGeometry(lineThickness, lineThickness, 1, 8, 1);
     for (let s = 0; s < meta.lines.length; s++) {
       const m = new THREE.Mesh(cyl, new THREE.MeshBasicMaterial({ color: 0xffffff }));
@@ -285,7 +285,7 @@
 
     // ------------------------------------------------------------------ camera views
     function view(name) {
-      const dist = radius * 2.6;
+      const dist = radius * 2.2;
       controls.target.copy(center);
       camera.up.set(0, 0, 1);
       let dir;
