@@ -25,6 +25,7 @@ import numpy as np
 __all__ = [
     "PLANAR_THICKNESS",
     "local_value_function",
+    "normalize_spec",
     "parse_rotation",
     "render_items",
     "shape_bound",
@@ -73,6 +74,19 @@ def _vec3(value, default=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, int]:
     if arr.shape[0] == 2:
         return np.array([arr[0], arr[1], 0.0]), 2
     return arr[:3].astype(float), 3
+
+
+def normalize_spec(spec: dict) -> dict:
+    """A shape table with ``*_deg`` keys turned into radians (DESIGN.md), recursively."""
+    out = {}
+    for key, value in spec.items():
+        if key.endswith("_deg") and key != "_deg":
+            out[key[: -len("_deg")]] = np.deg2rad(np.asarray(value, dtype=float)).tolist()
+        elif key in ("shapes", "children", "members") and isinstance(value, list):
+            out[key] = [normalize_spec(c) if isinstance(c, dict) else c for c in value]
+        else:
+            out[key] = value
+    return out
 
 
 def _params(spec: dict) -> dict:
@@ -217,6 +231,7 @@ def local_value_function(spec: dict) -> Callable[[np.ndarray], np.ndarray]:
     Uses ``escort.geometry.SHAPES`` when it can build the shape, else the fallback
     evaluator of this module. Raises ``ValueError`` for a kind neither knows.
     """
+    spec = normalize_spec(spec)
     shape = _geometry_shape(spec)
     if shape is not None:
         return lambda x: np.asarray(shape.value(np.asarray(x, dtype=float)), dtype=float)
@@ -228,6 +243,7 @@ def shape_bound(spec: dict) -> tuple[np.ndarray, float]:
 
     The radius is ``inf`` for unbounded shapes (half-spaces, unions holding one).
     """
+    spec = normalize_spec(spec)
     kind = spec.get("kind")
     if kind == "halfspace":
         return np.zeros(3), math.inf
@@ -300,6 +316,7 @@ def render_items(spec: dict, *, resolution: int = 40, planar: bool | None = None
     it in the shape frame. Meshes carry ``vertices`` (V, 3) float32 and ``faces`` (F, 3).
     An empty list means the shape could not be drawn.
     """
+    spec = normalize_spec(spec)
     kind = spec.get("kind")
     flat = _is_planar(spec) if planar is None else planar
     if kind == "union":

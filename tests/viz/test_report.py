@@ -242,3 +242,13 @@ def test_fallback_shapes_agree_with_escort_geometry(rng):
         theirs = shape.value(pts)
         agree = np.mean(np.sign(ours) == np.sign(theirs))
         assert agree > 0.999, (spec["kind"], agree)
+
+
+def test_degree_parameters_are_read():
+    spec = {"kind": "box", "half_extents": [0.3, 0.2, 0.1], "rotation_deg": 90.0}
+    (item,) = render_items(spec)
+    np.testing.assert_allclose(item["quat"], [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-12)
+    fn = local_value_function(spec)
+    # rotated by 90 degrees about z: the long side lies along y
+    assert fn(np.array([0.0, 0.25, 0.0])) < 0
+    assert fn(np.array([0.25, 0.0, 0.0])) > 0
