@@ -152,6 +152,7 @@ class Measure(NamedTuple):
     P: np.ndarray  # (..., 3) the segment point p(psi_p)
     F: np.ndarray  # (..., 3) P - psi_p (4.13)
     n: np.ndarray  # (..., 3) unit outward normal at psi (zero where grad Z vanishes)
+    off: np.ndarray  # (...,) first-order distance of psi from the boundary [m]
     aux: tuple
 
 
@@ -165,6 +166,7 @@ def measure(psi, pieces, A, U, inv_uu, cap, project: bool = True) -> Measure:
         ok = gg > TINY_GRADIENT**2
         inv_gg = np.where(ok, 1.0 / np.where(ok, gg, 1.0), 0.0)
         n = g * np.sqrt(inv_gg)[..., None]
+        off = np.abs(b[..., 0]) * np.sqrt(inv_gg)
         if project:
             bn = b[..., 0] * inv_gg
             k = np.minimum(1.0, cap / (np.abs(bn) * np.sqrt(gg) + 1e-300))
@@ -174,13 +176,17 @@ def measure(psi, pieces, A, U, inv_uu, cap, project: bool = True) -> Measure:
         W, top = _working_set(b, G)
         Gw = G * W[..., None]
         gram = _gram(Gw, W)
+        gn2 = dot(G, G)
+        okp = gn2 > TINY_GRADIENT**2
+        sd = np.where(okp & W, np.abs(b) / np.sqrt(np.where(okp, gn2, 1.0)), 0.0)
+        off = np.max(sd, axis=-1)
         if project:
             y = np.linalg.solve(gram, (b * W)[..., None])[..., 0]
             psi = psi + _capped(-np.einsum("...i,...ij->...j", y, Gw), cap)
         n = normal(pieces)
         aux = (W, top, Gw, gram)
     s_raw, s, P = segment_point(psi, A, U, inv_uu)
-    return Measure(psi, s_raw, s, P, P - psi, n, aux)
+    return Measure(psi, s_raw, s, P, P - psi, n, off, aux)
 
 
 def _solve(Hs, rhs):
@@ -202,7 +208,7 @@ def newton_slide(m: Measure, pieces, psi, U, inv_uu, cap, mu=1e-9, convex=True):
         lam = _dot(g, F) * inv_gg
         SF = F - lam[..., None] * g
         if H is not None:
-            M = M + np.maximum(lam, 0.0)[..., None, None] * H[..., 0, :, :]
+            M = M + np.abs(lam)[..., None, None] * H[..., 0, :, :]
         # t = argmin over the tangent plane: M t = SF - nu n with n . t = 0 (Schur complement).
         n = m.n
         X = _solve(M, np.stack([SF, n], axis=-1))

@@ -204,8 +204,8 @@ class _Capsules(_Batch):
                 if s.dim == 3:
                     e0.append(s.center), e1.append(s.center)
                 else:
-                    e0.append(s.center - [0, 0, PRISM_HALF_LENGTH])
-                    e1.append([*s.center, 0, 0, PRISM_HALF_LENGTH])
+                    e0.append(s.center - np.array([0.0, 0.0, PRISM_HALF_LENGTH]))
+                    e1.append(s.center + np.array([0.0, 0.0, PRISM_HALF_LENGTH]))
             else:
                 e0.append(s.p0), e1.append(s.p1)
             rad.append(s.radius)
@@ -336,6 +336,9 @@ class _Descent(_Batch):
         if self.psi is None:
             self.psi = np.zeros((K, len(self.shapes), 3))
             self.fresh = np.ones((K, len(self.shapes)), dtype=bool)
+            self._delta = np.broadcast_to(self.cap, self.fresh.shape).copy()
+            self._t_prev = np.zeros_like(self.psi)
+            self._t_len = np.zeros(self.fresh.shape)
             self._near_prev = False
         # Broad phase, skipped while the batch was clearly near at the previous step.
         if not self._near_prev:
@@ -352,14 +355,16 @@ class _Descent(_Batch):
             psi0 = descent.default_start(A, U, inv_uu, self.cb, self.rb, self.mask)
             self.psi = np.where(self.fresh[..., None], psi0, self.psi)
             self.cache = self._split(self.evaluate(self._stack(self.psi, self.psi), self.order))[0]
+            self._delta = np.where(self.fresh, self.cap, self._delta)
+            self._t_prev = np.where(self.fresh[..., None], 0.0, self._t_prev)
+            self._t_len = np.where(self.fresh, 0.0, self._t_len)
             self.fresh[:] = False
         psi, pieces, cap = self.psi, self.cache, self.cap
         newton = prm["step"] == "newton"
         for _ in range(prm["iterations"] - 1):
             if newton:
-                psi = descent.newton_step(
-                    psi, pieces, A, U, inv_uu, cap, prm["damping"], self.convex
-                )
+                m = descent.measure(psi, pieces, A, U, inv_uu, cap)
+                psi = m.psi_p + self._slide(m, pieces, psi, U, inv_uu)
             else:
                 psi = descent.sliding_step(
                     psi, pieces, A, U, inv_uu, ctx.dt / prm["iterations"], prm["k1"], prm["k2"]
@@ -368,9 +373,7 @@ class _Descent(_Batch):
         # Measure (project psi, find its segment point), then slide for the next step.
         m = descent.measure(psi, pieces, A, U, inv_uu, cap, prm["project"] or newton)
         if newton:
-            psi_next = m.psi_p + descent.newton_slide(
-                m, pieces, psi, U, inv_uu, cap, prm["damping"], self.convex
-            )
+            psi_next = m.psi_p + self._slide(m, pieces, psi, U, inv_uu)
         else:
             psi_next = descent.sliding_step(
                 psi, pieces, A, U, inv_uu, ctx.dt / prm["iterations"], prm["k1"], prm["k2"]
@@ -391,10 +394,29 @@ class _Descent(_Batch):
         # psi on the far side of a convex piece (an unstable equilibrium): start again.
         self.fresh |= descent.far_side(pieces, F, 0.05 * self.cap) & ~inside
         dist = dist_axis - ctx.r[:, None]
-        self._near_prev = bool(dist.max() < ctx.rho0 - 0.05)
+        self._near_prev = bool(dist.min() < ctx.rho0 - 0.05)
         Q = _matvec(R, psi_r) + p
         Pw = ctx.a[:, None, :] + s[..., None] * ctx.u[:, None, :]
         self._write(ctx, dist, s, Pw, Q, _matvec(R, N))
+
+    def _slide(self, m, pieces, psi, U, inv_uu):
+        """The Newton slide within a per-pair trust radius. The radius halves when the last
+        step left the boundary by more than a quarter of its length (the surface curves within
+        the step: a thin ellipsoid) or reversed the step before it (an overshoot, e.g. across
+        a capsule's cylinder-to-hemisphere seam), and doubles back up to the cap when the
+        step stayed within 5 % of the surface."""
+        tl = self._t_len
+        moved = tl > 1e-12
+        grow = ~moved | (m.off < 0.05 * tl)
+        delta = np.where(grow, np.minimum(2.0 * self._delta, self.cap), self._delta)
+        delta = np.where(moved & (m.off > 0.25 * tl), np.minimum(delta, 0.5 * tl), delta)
+        delta = np.maximum(delta, 1e-6 * self.cap)
+        t = descent.newton_slide(m, pieces, psi, U, inv_uu, delta, self.p["damping"], self.convex)
+        rev = dot(t, self._t_prev) < 0.0
+        self._delta = np.where(rev, 0.5 * delta, delta)
+        self._t_prev = t
+        self._t_len = np.sqrt(dot(t, t))
+        return t
 
     def _stack(self, x, y):
         buf = self._buf

@@ -204,16 +204,8 @@ class ExactDistance:
         axis = p_rob + r[:, None, None] * nrm
         u = seg[:, 1] - seg[:, 0]
         uu = np.sum(u * u, axis=-1)
-        s = np.where(
-            uu > 1e-24,
-            np.clip(
-                np.einsum("kmi,ki->km", axis - seg[:, None, 0], u)
-                / np.where(uu > 1e-24, uu, 1.0)[:, None],
-                0.0,
-                1.0,
-            ),
-            0.0,
-        )
+        inv = np.where(uu > 1e-24, 1.0 / np.where(uu > 1e-24, uu, 1.0), 0.0)
+        s = np.clip(np.einsum("kmi,ki->km", axis - seg[:, None, 0], u) * inv[:, None], 0.0, 1.0)
         return ExactResult(dist, p_rob, p_obs, nrm, s)
 
     def update(
