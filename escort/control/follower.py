@@ -112,8 +112,12 @@ class TaskSpaceController(FollowerController):
         ref: MovingFrame,
         extra_position: np.ndarray | None = None,
         extra_orientation: np.ndarray | None = None,
+        orientation: OrientationError | None = None,
     ) -> ControlOutput:
         """Torques (6.20) for the reference, plus optional additive task accelerations.
+
+        ``orientation`` is this step's :class:`OrientationError` when the caller already
+        computed it (the avoidance layer needs it too); otherwise it is computed here.
 
         ``extra_position`` (3,) is added to U_p (the repulsion W_p + gamma of chapter 6);
         ``extra_orientation`` (3,) is added to the orientation loop inside R B (.) as in
@@ -129,7 +133,8 @@ class TaskSpaceController(FollowerController):
             orientation = None
         else:
             J = kin.J
-            orientation = OrientationError(kin.R, kin.v[3:], ref.R, ref.omega)
+            if orientation is None:
+                orientation = OrientationError(kin.R, kin.v[3:], ref.R, ref.omega)
             U_o = orientation_command(
                 orientation, ref.domega, self.kpo, self.kdo, extra=extra_orientation
             )

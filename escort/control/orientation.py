@@ -138,6 +138,13 @@ class OrientationError:
         cf, sf, ct, st = self._B
         return (-sf * u[1] + cf * ct * u[2], cf * u[1] + sf * ct * u[2], u[0] - st * u[2])
 
+    def B_inverse_times(self, v: np.ndarray) -> np.ndarray:
+        """B(Phi_e)^-1 v (3,) as in :func:`B_inverse` (5.34)."""
+        cf, sf, ct, st = self._B
+        v0, v1, v2 = v.tolist()
+        first = (cf * v0 + sf * v1) / ct
+        return np.array([st * first + v2, -sf * v0 + cf * v1, first])
+
     @property
     def B(self) -> np.ndarray:
         """B(Phi_e) as a (3, 3) array."""

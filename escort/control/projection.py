@@ -45,6 +45,10 @@ def free_space_projector(normals: np.ndarray, dim: int = 3, tol: float = 1e-9) -
     normals = np.asarray(normals, dtype=float).reshape(-1, dim)
     if len(normals) == 0:
         return np.eye(dim)
+    if len(normals) == 1:  # the common case, without an SVD
+        n = normals[0]
+        nn = float(n @ n)
+        return np.eye(dim) - np.outer(n, n) / nn if nn > tol else np.eye(dim)
     # orthonormal basis of span{n_i} from the SVD; singular values below tol are dropped
     _, sigma, vt = np.linalg.svd(normals, full_matrices=False)
     basis = vt[sigma > tol * max(1.0, sigma.max())]

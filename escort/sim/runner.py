@@ -26,10 +26,15 @@ import pinocchio as pin
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from escort.control.follower import ControlOutput, TaskSpaceController
+from escort.control.avoidance import Avoidance
+from escort.control.follower import TaskSpaceController
+from escort.control.joint_space import JointSpaceController
+from escort.control.orientation import OrientationError
 from escort.control.reference import MovingFrame
+from escort.control.repulsion import DistanceField, JointLimitField, TimeToCollisionField
 from escort.control.trajectory import Trajectory
-from escort.errors import SimulationError
+from escort.errors import EscortError, SimulationError
+from escort.geometry import ExactDistance
 from escort.robot.model import Kinematics
 from escort.sim import recorder as rec
 from escort.sim import schema
@@ -42,6 +47,7 @@ from escort.sim.scenario import (
     build_trajectory,
     initial_configuration,
 )
+from escort.sim.world import World, build_obstacles
 from escort.vec3 import quaternions_from_matrices
 
 #: Central-difference step [s] for the derivatives of a [reference] trajectory.
@@ -91,6 +97,17 @@ class Result:
     files: list[Path] = field(default_factory=list)
 
 
+class Step:
+    """What one control step computed (the recorder's and the summary's input)."""
+
+    __slots__ = ("avoid", "clearance", "kin_f", "lead", "out", "ref", "saturated", "t", "tau")
+
+    def __init__(self, t, ref, kin_f, out, tau, saturated, lead, avoid):
+        self.t, self.ref, self.kin_f, self.out = t, ref, kin_f, out
+        self.tau, self.saturated, self.lead, self.avoid = tau, saturated, lead, avoid
+        self.clearance = None
+
+
 class Simulation:
     """A scenario's objects and state, stepped by :meth:`step`."""
 
@@ -102,11 +119,6 @@ class Simulation:
         self.n_steps = round(self.duration / self.dt)
         if self.n_steps < 1:
             raise scenario.fail(["scenario", "duration"], "shorter than one control step dt")
-        if spec.obstacles or spec.avoidance is not None:
-            raise scenario.fail(
-                ["obstacles" if spec.obstacles else "avoidance"],
-                "obstacles and avoidance are not available in this version of escort",
-            )
         self.follower = build_robot(scenario, "follower")
         self.leader_robot = None
         self.leader = None
@@ -133,8 +145,12 @@ class Simulation:
         self.q_f = initial_configuration(scenario, "follower", self.follower, first_reference.T)
         self.dq_f = np.zeros(self.follower.nq)
         self.follower_plant = self._plant(spec.follower)
+        self.world = None
+        self.avoidance = None
+        self.avoidance_spec = None
+        if spec.obstacles or spec.avoidance is not None:
+            self._build_avoidance()
         self.controller = self._controller(spec.follower.controller)
-        self.t = 0.0
 
     def _plant(self, robot_spec) -> Plant:
         robot = self.leader_robot if robot_spec is self.scenario.spec.leader else self.follower
@@ -144,6 +160,58 @@ class Simulation:
             substeps=self.scenario.spec.scenario.plant_substeps,
             friction=robot_spec.friction,
             torque_limits=robot_spec.torque_limits,
+        )
+
+    def _build_avoidance(self) -> None:
+        spec = self.scenario.spec
+        av = spec.avoidance if spec.avoidance is not None else schema.AvoidanceSpec()
+        self.avoidance_spec = av
+        obstacles = build_obstacles(spec.obstacles, self.scenario.fail)
+        if av.leader_links and self.leader_robot is None:
+            raise self.scenario.fail(["avoidance", "leader_links"], "the scenario has no leader")
+        try:
+            self.world = World(
+                self.follower,
+                self.q_f,
+                obstacles,
+                leader=self.leader_robot,
+                q0_leader=None if self.leader is None else self.leader.q0,
+                whole_robot=av.whole_robot,
+                leader_links=av.leader_links,
+                self_collision=av.self_collision,
+                rho0=av.rho0,
+                ee_radius=av.ee_radius,
+                backend=av.backend,
+                estimator=av.estimator,
+            )
+        except EscortError as exc:
+            raise self.scenario.fail(["avoidance"], str(exc)) from exc
+        field = (
+            DistanceField(av.eta, av.rho0, max_force=av.max_force)
+            if av.field == "distance"
+            else TimeToCollisionField(av.eta, av.t0, max_force=av.max_force)
+        )
+        limits = None
+        if av.joint_limits:
+            limits = JointLimitField(
+                self.follower.lower,
+                self.follower.upper,
+                av.joint_limit_eta,
+                np.deg2rad(av.joint_limit_rho0_deg),
+            )
+        c = spec.follower.controller
+        task = isinstance(c, schema.TaskSpaceSpec)
+        self.avoidance = Avoidance(
+            field,
+            whole_robot=av.whole_robot,
+            kd=c.kd,
+            kdo=c.kdo if task else c.kd,
+            dt=self.dt,
+            damping=c.damping if task else 1e-3,
+            use_gamma=task and c.gamma,
+            gamma_acceleration=task and c.gamma_acceleration,
+            joint_limits=limits,
+            planar=self.follower.planar,
         )
 
     def _controller(self, spec):
@@ -156,10 +224,28 @@ class Simulation:
                 damping=spec.damping,
                 planar=self.follower.planar,
             )
-        raise self.scenario.fail(
-            ["follower", "controller", "kind"],
-            f"controller {spec.kind!r} needs the avoidance layer",
-        )
+        project = None
+        if spec.projected_reference:
+            project = self._reference_projection(spec.projection_margin)
+        return JointSpaceController(self.follower, spec.kp, spec.kd, project=project)
+
+    def _reference_projection(self, margin: float):
+        """x_d -> x_d moved out of every obstacle to ``margin`` [m] along its normal (5.23)."""
+        if self.world is None or not self.world.environment:
+            return None
+        exact = ExactDistance(self.world.environment)
+
+        def project(x: np.ndarray) -> np.ndarray:
+            for _ in range(3):  # a few passes settle corners of several obstacles
+                result = exact.distances(self._t, np.stack([x, x])[None], 0.0)
+                d, n = result.distance[0], result.normal[0]
+                push = np.maximum(margin - d, 0.0)
+                if not push.any():
+                    break
+                x = x + (push[:, None] * n).sum(axis=0)
+            return x
+
+        return project
 
     def _leader_reference(
         self, step: int
@@ -173,19 +259,48 @@ class Simulation:
         tool = MovingFrame(kin.x, kin.R, v[:3], v[3:], acc[:3], acc[3:])
         return self.objective.reference(tool), kin, tau, ddq
 
-    def step(self, k: int):
-        """Compute one control step at t = k dt; returns what the recorder needs."""
-        t = k * self.dt
+    def step(self, k: int) -> Step:
+        """Compute one control step at t = k dt (the timed part of the loop)."""
+        t = self._t = k * self.dt
         lead = None
+        kin_l = None
         if self.leader is not None:
             ref, kin_l, tau_l, ddq_l = self._leader_reference(k)
             lead = (kin_l, tau_l, ddq_l)
         else:
             ref = self.reference_source.at(t)
         kin_f = self.follower.kinematics(self.q_f, self.dq_f)
-        out = self.controller.command(kin_f, ref)
+        avoid = None
+        if self.avoidance is None:
+            out = self.controller.command(kin_f, ref)
+        else:
+            contacts = self.world.sense(t, kin_f, kin_l)
+            e = kin_f.x - ref.x
+            de = kin_f.v[:3] - ref.v
+            if isinstance(self.controller, TaskSpaceController):
+                orientation = (
+                    None
+                    if self.follower.planar
+                    else OrientationError(kin_f.R, kin_f.v[3:], ref.R, ref.omega)
+                )
+                avoid = self.avoidance.compute(kin_f, contacts, e, de, orientation)
+                out = self.controller.command(
+                    kin_f, ref, avoid.extra_position, avoid.extra_orientation, orientation
+                )
+            else:
+                avoid = self.avoidance.compute(kin_f, contacts, e, de, None)
+                push = avoid.joint_force if self.world.whole_robot else kin_f.J[:3].T @ avoid.W[:3]
+                out = self.controller.command(kin_f, ref, push)
         tau_f, saturated = self.follower_plant.saturate(out.tau)
-        return t, ref, kin_f, out, tau_f, saturated, lead
+        return Step(t, ref, kin_f, out, tau_f, saturated, lead, avoid)
+
+    def judge(self, step: Step) -> np.ndarray | None:
+        """Exact clearances of this step (coal), outside the timed control computation."""
+        if self.world is None:
+            return None
+        leader_caps = step.lead[0].capsules if step.lead is not None else None
+        step.clearance = self.world.judge(step.t, step.kin_f.capsules, leader_caps, step.kin_f.x)
+        return step.clearance
 
     def advance(self, tau_f: np.ndarray, lead) -> None:
         """Integrate both plants over one control step."""
@@ -229,6 +344,25 @@ def _log_fields(sim: Simulation) -> dict[str, tuple[int, ...]]:
             "leader_rotation": (3, 3),
             "leader_capsules": (Kl, 2, 3),
         }
+    world = sim.world
+    if world is not None:
+        M = world.n_obstacles
+        fields |= {
+            "obstacle_position": (M, 3),
+            "obstacle_rotation": (M, 3, 3),
+            "clearance": (Kf, world.judge.n_columns),
+            "repulsive_force": (6,),
+            "projected_position_error": (3,),
+            "contact_normal": (3,),
+            "active_contacts": (),
+        }
+        if world.measure is not None:
+            Ke, P = world.K, len(world.obstacles)
+            fields |= {
+                "estimated_distance": (Ke, P),
+                "closest_robot_point": (Ke, P, 3),
+                "closest_obstacle_point": (Ke, P, 3),
+            }
     return fields
 
 
@@ -293,22 +427,43 @@ class _Progress:
 class RunStats:
     """Per-step values kept at the full control rate for the summary, whatever the log rate."""
 
-    def __init__(self, n_steps: int, nq: int) -> None:
+    def __init__(self, n_steps: int, nq: int, avoidance: bool) -> None:
         self.position_error = np.zeros((n_steps, 3))  # e [m]
         self.orientation_error = np.zeros(n_steps)  # geodesic angle [rad]
         self.step_us = np.zeros(n_steps)  # control computation [µs]
         self.tau = np.zeros((n_steps, nq))  # applied follower torque [N m]
         self.saturated = np.zeros(n_steps, dtype=bool)
+        self.avoidance = avoidance
+        if avoidance:
+            self.min_clearance = np.full(n_steps, np.inf)  # exact, follower capsules [m]
+            self.projected_error = np.zeros((n_steps, 3))  # P e [m]
+            self.repulsion = np.zeros(n_steps)  # |W| [m/s^2, rad/s^2]
+            self.estimator_errors: list[np.ndarray] = []  # |estimated - exact| of active pairs
         self.nan_steps = 0
         self.done = 0  # steps completed
 
-    def add(self, k: int, out: ControlOutput, tau: np.ndarray, saturated: np.ndarray, us: float):
+    def add(self, k: int, sim: Simulation, step: Step, us: float) -> None:
+        out = step.out
         self.position_error[k] = out.position_error
         if out.orientation is not None:
             self.orientation_error[k] = out.orientation.angle
         self.step_us[k] = us
-        self.tau[k] = tau
-        self.saturated[k] = saturated.any()
+        self.tau[k] = step.tau
+        self.saturated[k] = step.saturated.any()
+        if self.avoidance:
+            world = sim.world
+            clearance = step.clearance
+            Kf = sim.follower.n_capsules
+            self.min_clearance[k] = clearance[:Kf].min() if clearance.size else np.inf
+            self.projected_error[k] = step.avoid.projector @ out.position_error
+            self.repulsion[k] = math.sqrt(float(step.avoid.W @ step.avoid.W))
+            g = world.last
+            if g is not None and g.active.any():
+                rows = clearance[:Kf] if world.whole_robot else clearance[Kf:]
+                cols = min(g.distance.shape[1], rows.shape[1])
+                active = g.active[:, :cols]
+                err = np.abs(g.distance[:, :cols] - rows[:, :cols])[active]
+                self.estimator_errors.append(err)
 
 
 def simulate(
@@ -324,25 +479,27 @@ def simulate(
     log_every = 1 if log_rate is None else max(1, round(1.0 / (log_rate * sim.dt)))
     n_samples = (n_steps - 1) // log_every + 2  # every log_every-th step, plus the last
     recorder = rec.Recorder(n_samples, _log_fields(sim), bool_fields=["follower_tau_saturated"])
-    stats = RunStats(n_steps + 1, sim.follower.nq)
+    stats = RunStats(n_steps + 1, sim.follower.nq, sim.world is not None)
     progress = _Progress(n_steps + 1, scenario.name, console, not quiet)
     stop_reason = ""
     wall_start = time.perf_counter()
     try:
         for k in range(n_steps + 1):
             tic = time.perf_counter()
-            t, ref, kin_f, out, tau_f, saturated, lead = sim.step(k)
+            step = sim.step(k)
             us = (time.perf_counter() - tic) * 1e6
-            if not math.isfinite(float(tau_f @ tau_f)):
+            t = step.t
+            if not math.isfinite(float(step.tau @ step.tau)):
                 stats.nan_steps += 1
                 raise SimulationError(f"non-finite follower torque at t = {t:.4f} s (step {k})")
-            stats.add(k, out, tau_f, saturated, us)
+            sim.judge(step)
+            stats.add(k, sim, step, us)
             if k % log_every == 0 or k == n_steps:
-                _record(recorder, sim, k, t, ref, kin_f, out, tau_f, saturated, lead, us)
+                _record(recorder, sim, k, step, us)
             stats.done = k + 1
             if k == n_steps:
                 break
-            sim.advance(tau_f, lead)
+            sim.advance(step.tau, step.lead)
             if not math.isfinite(float(sim.dq_f @ sim.dq_f)):  # ddq is finite iff dq stays
                 stats.nan_steps += 1
                 raise SimulationError(
@@ -369,8 +526,10 @@ def simulate(
     )
 
 
-def _record(recorder, sim, k, t, ref, kin_f, out: ControlOutput, tau_f, saturated, lead, us):
+def _record(recorder, sim: Simulation, k: int, step: Step, us: float) -> None:
     """One log row, in the order of :func:`_log_fields`."""
+    t, ref, kin_f, out = step.t, step.ref, step.kin_f, step.out
+    tau_f, saturated, lead = step.tau, step.saturated, step.lead
     orientation = out.orientation
     parts = [
         (t,),
@@ -405,6 +564,22 @@ def _record(recorder, sim, k, t, ref, kin_f, out: ControlOutput, tau_f, saturate
             kin_l.R.ravel(),
             kin_l.capsules.ravel(),
         ]
+    world = sim.world
+    if world is not None:
+        states = [o.state(t) for o in world.environment]
+        avoid = step.avoid
+        parts += [
+            np.array([s.p for s in states]).ravel(),
+            np.array([s.R for s in states]).ravel(),
+            step.clearance[: sim.follower.n_capsules].ravel(),
+            avoid.W,
+            avoid.projector @ out.position_error,
+            avoid.normal,
+            (float(np.count_nonzero(avoid.force)),),
+        ]
+        if world.measure is not None:
+            g = world.last
+            parts += [g.distance.ravel(), g.robot_surface_point().ravel(), g.obstacle_point.ravel()]
     recorder.append(parts)
 
 
@@ -441,6 +616,26 @@ def _summary(scenario, sim, stats: RunStats, log: dict, wall: float, stop_reason
         },
         "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
         "wall_time_s": float(wall),
+    } | (_avoidance_summary(stats, t) if stats.avoidance else {})
+
+
+def _avoidance_summary(stats: RunStats, t: np.ndarray) -> dict:
+    n = len(t)
+    clearance = stats.min_clearance[:n]
+    projected = np.linalg.norm(stats.projected_error[:n], axis=1)
+    rms_pp, final_pp = rec.summarize_errors(t, projected)
+    errors = np.concatenate(stats.estimator_errors) if stats.estimator_errors else np.zeros(0)
+    return {
+        "min_clearance_m": float(clearance.min()) if n else float("nan"),
+        "collision_steps": int(np.count_nonzero(clearance <= 0.0)),
+        "estimator_error_m": {
+            "median": float(np.median(errors)) if len(errors) else 0.0,
+            "p99": float(np.percentile(errors, 99)) if len(errors) else 0.0,
+            "max": float(errors.max()) if len(errors) else 0.0,
+        },
+        "rms_projected_position_error_m": rms_pp,
+        "final_projected_position_error_m": final_pp,
+        "max_repulsive_force": float(stats.repulsion[:n].max()) if n else 0.0,
     }
 
 
@@ -477,8 +672,20 @@ def scene_description(sim: Simulation) -> dict:
         "planar": bool(sim.follower.planar),
         "dt": sim.dt,
         "robots": robots,
-        "obstacles": [],
-        "rho0": spec.avoidance.rho0 if spec.avoidance is not None else None,
+        "obstacles": [
+            {
+                "name": o.name,
+                "shape": dict(spec_o.shape),
+                "motion": dict(spec_o.motion),
+                "moving": type(o.motion).__name__ != "Static",
+            }
+            for o, spec_o in zip(
+                sim.world.environment if sim.world else [], spec.obstacles, strict=True
+            )
+        ],
+        "leader_links_are_obstacles": bool(sim.avoidance_spec and sim.avoidance_spec.leader_links),
+        "whole_robot": bool(sim.avoidance_spec and sim.avoidance_spec.whole_robot),
+        "rho0": sim.avoidance_spec.rho0 if sim.avoidance_spec is not None else None,
     }
 
 

@@ -246,6 +246,9 @@ class AvoidanceSpec(Strict):
     t0: PositiveFloat = 1.0
     max_force: PositiveFloat | None = None
     whole_robot: bool = False
+    ee_radius: PositiveFloat | None = Field(
+        default=None, description="radius of the end-effector sphere, m (default: last capsule's)"
+    )
     leader_links: bool = False
     self_collision: bool = False
     joint_limits: bool = False

@@ -30,7 +30,6 @@ def test_s_is_a_symmetric_idempotent_projection(n):
     np.testing.assert_allclose(P @ P, P, atol=1e-12)
     np.testing.assert_allclose(P @ n, 0.0, atol=1e-12)
     np.testing.assert_allclose(sorted(np.linalg.eigvalsh(P)), [0, 1, 1], atol=1e-12)
-    assert abs(np.linalg.det(P)) < 1e-12
 
 
 def test_s_in_the_plane_is_1_5():

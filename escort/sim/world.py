@@ -1,0 +1,433 @@
+"""The obstacles of a run and how the follower measures them each control step.
+
+:class:`World` owns the scene: the environment's obstacles (shapes and motions from the
+scenario), the leader's capsules as moving obstacles (when ``leader_links``), the distance
+estimator the controller reads (or coal, ``backend = "exact"``), the follower's
+self-collision pairs, and the exact clearance judge.
+
+Each step, :meth:`World.sense` turns the follower's (and leader's) :class:`Kinematics` into
+the avoidance layer's :class:`~escort.control.avoidance.Contacts`:
+
+- **end effector only**: one body, a sphere of radius ``ee_radius`` at the tool point
+  (default: the radius of the follower's last capsule), against every obstacle;
+- **whole robot**: every follower capsule against every obstacle; plus, with
+  ``self_collision``, the robot's non-adjacent capsule pairs (closed-form segment distances,
+  two contacts per pair with opposite normals, 6.11).
+
+:class:`ClearanceJudge` measures, with coal and independently of the estimator, the exact
+distance between every follower capsule and every obstacle and leader capsule: the
+``clearance`` of the log and the ``min_clearance_m`` / ``collision_steps`` of the summary.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import coal
+import numpy as np
+
+from escort.control.avoidance import Contacts
+from escort.errors import EscortError, ScenarioError
+from escort.geometry import MOTIONS, SHAPES, DistanceEstimator, ExactDistance, Obstacle
+from escort.geometry.exact import to_coal
+from escort.geometry.motion import LinkMotion
+from escort.geometry.segment import segment_segment
+from escort.geometry.shapes import Capsule
+from escort.robot.model import Kinematics, Robot
+
+# ---- building obstacles from scenario tables --------------------------------------------------
+
+
+def _degrees_to_radians(params: dict) -> dict:
+    """``*_deg`` keys become their radian counterparts (DESIGN.md: the ``_deg`` suffix)."""
+    out = {}
+    for key, value in params.items():
+        if key.endswith("_deg"):
+            out[key[: -len("_deg")]] = np.deg2rad(np.asarray(value, dtype=float)).tolist()
+        else:
+            out[key] = value
+    return out
+
+
+def build_shape(spec: dict, where: str):
+    """A geometry shape from a scenario table ``{kind = ..., ...parameters}``."""
+    if "kind" not in spec:
+        raise ScenarioError(f"{where}: missing 'kind'")
+    params = dict(spec)
+    kind = params.pop("kind")
+    if kind not in SHAPES:
+        raise ScenarioError(
+            f"{where}.kind: unknown shape {kind!r} (known: {', '.join(sorted(SHAPES))})"
+        )
+    if kind in ("union", "intersection"):
+        children = params.pop("shapes", None)
+        if not isinstance(children, list) or not children or params:
+            raise ScenarioError(f"{where}: a {kind} takes only 'shapes', a list of shape tables")
+        return SHAPES[kind](
+            *(build_shape(c, f"{where}.shapes[{i}]") for i, c in enumerate(children))
+        )
+    try:
+        return SHAPES[kind](**_degrees_to_radians(params))
+    except TypeError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+    except EscortError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+
+
+def build_motion(spec: dict, where: str):
+    params = dict(spec)
+    kind = params.pop("kind", "static")
+    if kind not in MOTIONS or kind == "link":
+        known = ", ".join(sorted(k for k in MOTIONS if k != "link"))
+        raise ScenarioError(f"{where}.kind: unknown motion {kind!r} (known: {known})")
+    try:
+        return MOTIONS[kind](**_degrees_to_radians(params))
+    except TypeError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+    except EscortError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+
+
+def build_obstacles(specs: list[Any], fail) -> list[Obstacle]:
+    """Obstacles from the scenario's ``[[obstacles]]`` list; ``fail(path, msg)`` makes errors."""
+    out = []
+    for i, spec in enumerate(specs):
+        name = spec.name or f"obstacle{i}"
+        try:
+            shape = build_shape(spec.shape, f"obstacles[{i}].shape")
+            motion = build_motion(spec.motion, f"obstacles[{i}].motion")
+        except ScenarioError as exc:
+            field = "shape" if ".shape" in str(exc).split(":")[0] else "motion"
+            raise fail(["obstacles", i, field], str(exc).split(": ", 1)[-1]) from exc
+        out.append(Obstacle(shape, motion, name=name))
+    return out
+
+
+# ---- the leader's links as obstacles ------------------------------------------------------------
+
+
+def _frame_along(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A pose (4, 4) centered between a and b with its z axis along b - a."""
+    u = b - a
+    L = float(np.linalg.norm(u))
+    z = u / L if L > 1e-12 else np.array([0.0, 0.0, 1.0])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = helper - (helper @ z) * z
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = 0.5 * (a + b)
+    return T
+
+
+class LeaderLinks:
+    """The leader's capsules as :class:`Obstacle` s whose pose follows the leader each step.
+
+    Each is a :class:`Capsule` of the link's radius and length along the z axis of a frame
+    centered on the segment, carried by a :class:`LinkMotion`. :meth:`update` sets the frames
+    from the leader's snapshot: pose from the segment end points, twist from their velocities
+    (the spin about the segment's own axis does not move a capsule and is left out).
+    """
+
+    def __init__(self, robot: Robot, q0: np.ndarray) -> None:
+        caps = robot.capsules(q0)
+        self.lengths = np.linalg.norm(caps[:, 1] - caps[:, 0], axis=1)
+        self.radii = robot.capsule_radii.copy()
+        self.motions = [LinkMotion() for _ in caps]
+        self.obstacles = []
+        for k, (L, r, motion) in enumerate(
+            zip(self.lengths, self.radii, self.motions, strict=True)
+        ):
+            motion.set_state(_frame_along(caps[k, 0], caps[k, 1]))
+            shape = Capsule((0.0, 0.0, -0.5 * L), (0.0, 0.0, 0.5 * L), float(r))
+            self.obstacles.append(Obstacle(shape, motion, name=f"leader.{robot.capsule_names[k]}"))
+
+    def update(self, kin: Kinematics) -> None:
+        caps = kin.capsules
+        vel = kin.capsule_velocities()
+        for k, motion in enumerate(self.motions):
+            a, b = caps[k]
+            va, vb = vel[k]
+            T = _frame_along(a, b)
+            L = self.lengths[k]
+            z = T[:3, 2]
+            omega = np.cross(z, vb - va) / L if L > 1e-12 else np.zeros(3)
+            motion.set_state(T, np.concatenate([0.5 * (va + vb), omega]))
+
+
+# ---- the exact judge ---------------------------------------------------------------------
+
+
+def _place_capsule(tf: coal.Transform3s, a: list[float], b: list[float]) -> None:
+    """Set a coal transform centered between a and b with its z axis along b - a.
+
+    The rotation is Duff et al.'s branch-free orthonormal basis around the unit axis (any
+    frame with that z axis will do: a capsule is symmetric about it). Plain floats: a handful
+    of capsules per step makes numpy's per-call cost dominate.
+    """
+    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    L = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if L > 1e-12:
+        zx, zy, zz = ux / L, uy / L, uz / L
+    else:
+        zx, zy, zz = 0.0, 0.0, 1.0
+    sign = 1.0 if zz >= 0.0 else -1.0
+    s = -1.0 / (sign + zz)
+    m = zx * zy * s
+    tf.setRotation(
+        np.array(
+            [
+                [1.0 + sign * zx * zx * s, m, zx],
+                [sign * m, sign + zy * zy * s, zy],
+                [-sign * zx, -zy, zz],
+            ]
+        )
+    )
+    tf.setTranslation(np.array([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])]))
+
+
+class ClearanceJudge:
+    """Exact capsule distances (coal) from the follower to every obstacle and leader capsule.
+
+    Built once with the follower's capsule lengths and radii (rigid), the environment's
+    obstacles and, optionally, the leader's capsules; each call places the coal objects and
+    returns the (Kf, M + Kl) surface distances [m], negative on penetration. Shapes coal
+    cannot represent exactly make construction fail with a clear message.
+    """
+
+    def __init__(
+        self,
+        follower: Robot,
+        q0: np.ndarray,
+        obstacles: list[Obstacle],
+        leader: Robot | None,
+        ee_radius: float | None = None,
+    ):
+        caps = follower.capsules(q0)
+        self.caps = [
+            coal.Capsule(float(r), float(np.linalg.norm(c[1] - c[0])))
+            for c, r in zip(caps, follower.capsule_radii, strict=True)
+        ]
+        # the end-effector sphere (a capsule of zero length) as an extra last row
+        self.ee_row = ee_radius is not None
+        if self.ee_row:
+            self.caps.append(coal.Capsule(float(ee_radius), 0.0))
+        self.cap_tf = [coal.Transform3s() for _ in self.caps]
+        self.obstacles = obstacles
+        self.pieces = []  # (column, geometry, R0, p0, obstacle)
+        for j, o in enumerate(obstacles):
+            try:
+                parts = to_coal(o.shape)
+            except EscortError as exc:
+                raise ScenarioError(
+                    f"obstacle {o.name!r}: the exact clearance needs coal shapes: {exc}"
+                ) from exc
+            for geom, R0, p0 in parts:
+                self.pieces.append((j, geom, np.asarray(R0, float), np.asarray(p0, float), o))
+        self.piece_tf = [coal.Transform3s() for _ in self.pieces]
+        self.static = [type(o.motion).__name__ == "Static" for *_, o in self.pieces]
+        for i, (_, _, R0, p0, o) in enumerate(self.pieces):
+            if self.static[i]:
+                st = o.state(0.0)
+                self.piece_tf[i].setRotation(st.R @ R0)
+                self.piece_tf[i].setTranslation(st.R @ p0 + st.p)
+        self.M = len(obstacles)
+        self.leader_caps = []
+        if leader is not None:
+            lcaps = leader.capsules(leader.home)
+            self.leader_caps = [
+                coal.Capsule(float(r), float(np.linalg.norm(c[1] - c[0])))
+                for c, r in zip(lcaps, leader.capsule_radii, strict=True)
+            ]
+        self.leader_tf = [coal.Transform3s() for _ in self.leader_caps]
+        self.fns = [
+            [coal.ComputeDistance(cap, g) for _, g, *_ in self.pieces]
+            + [coal.ComputeDistance(cap, lc) for lc in self.leader_caps]
+            for cap in self.caps
+        ]
+        self.columns = [j for j, *_ in self.pieces] + [
+            self.M + k for k in range(len(self.leader_caps))
+        ]
+        self.n_columns = self.M + len(self.leader_caps)
+        self.req = coal.DistanceRequest()
+        self.req.enable_signed_distance = True
+        self.res = coal.DistanceResult()
+
+    @staticmethod
+    def _place(tfs, segments):
+        for tf, (a, b) in zip(tfs, segments.tolist(), strict=True):
+            _place_capsule(tf, a, b)
+
+    def __call__(
+        self,
+        t: float,
+        segments: np.ndarray,
+        leader_segments: np.ndarray | None = None,
+        ee_point: np.ndarray | None = None,
+    ):
+        """(K [+1], M + Kl) exact distances; the last row is the end-effector sphere's."""
+        if self.ee_row:
+            segments = np.concatenate([segments, np.stack([ee_point, ee_point])[None]])
+        self._place(self.cap_tf, segments)
+        for i, (_, _, R0, p0, o) in enumerate(self.pieces):
+            if not self.static[i]:
+                st = o.state(t)
+                self.piece_tf[i].setRotation(st.R @ R0)
+                self.piece_tf[i].setTranslation(st.R @ p0 + st.p)
+        if self.leader_caps:
+            self._place(self.leader_tf, leader_segments)
+        others = self.piece_tf + self.leader_tf
+        out = np.full((len(self.caps), self.n_columns), math.inf)
+        req, res = self.req, self.res
+        cols = self.columns
+        for k, tf in enumerate(self.cap_tf):
+            row = out[k]
+            for fn, col, other in zip(self.fns[k], cols, others, strict=True):
+                d = fn(tf, other, req, res)
+                if d < row[col]:
+                    row[col] = d
+        return out
+
+
+# ---- the world -------------------------------------------------------------------------------
+
+
+class World:
+    """Obstacles, leader links and the distance measurement of a run (module docstring)."""
+
+    def __init__(
+        self,
+        follower: Robot,
+        q0_follower: np.ndarray,
+        obstacles: list[Obstacle],
+        *,
+        leader: Robot | None,
+        q0_leader: np.ndarray | None,
+        whole_robot: bool,
+        leader_links: bool,
+        self_collision: bool,
+        rho0: float,
+        ee_radius: float | None = None,
+        backend: str = "estimator",
+        estimator: dict | None = None,
+        judge_leader: bool = True,
+    ) -> None:
+        self.follower = follower
+        self.environment = list(obstacles)
+        self.leader_links = (
+            LeaderLinks(leader, q0_leader) if (leader is not None and leader_links) else None
+        )
+        all_obstacles = self.environment + (
+            self.leader_links.obstacles if self.leader_links else []
+        )
+        self.obstacles = all_obstacles
+        self.whole_robot = whole_robot
+        self.ee_radius = float(follower.capsule_radii[-1] if ee_radius is None else ee_radius)
+        K = follower.n_capsules if whole_robot else 1
+        radii = follower.capsule_radii if whole_robot else self.ee_radius
+        self.K = K
+        self._point_segment = np.zeros((1, 2, 3))
+        self._point_velocity = np.zeros((1, 2, 3))
+        self.measure = None
+        if all_obstacles:
+            if backend == "exact":
+                self.measure = ExactDistance(all_obstacles, rho0=rho0)
+                self._exact_radii = radii
+            else:
+                self.measure = DistanceEstimator(
+                    all_obstacles, K, radii, rho0=rho0, **(estimator or {})
+                )
+        self.backend = backend
+        self.self_pairs = np.array(
+            follower.self_collision_pairs if (self_collision and whole_robot) else [], dtype=int
+        ).reshape(-1, 2)
+        self.rho0 = float(rho0)
+        leader_for_judge = leader if (leader is not None and judge_leader) else None
+        self.judge = ClearanceJudge(
+            follower,
+            q0_follower,
+            self.environment,
+            leader_for_judge,
+            ee_radius=None if whole_robot else self.ee_radius,
+        )
+        self.last = None  # the geometry Contacts of the last sense()
+
+    @property
+    def n_obstacles(self) -> int:
+        return len(self.environment)
+
+    def segments(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """The bodies the estimator measures: capsules, or the tool point (a point segment)."""
+        if self.whole_robot:
+            return kin.capsules, kin.capsule_velocities()
+        seg, vel = self._point_segment, self._point_velocity
+        seg[0, 0] = seg[0, 1] = kin.x
+        vel[0, 0] = vel[0, 1] = kin.v[:3]
+        return seg, vel
+
+    def sense(self, t: float, kin: Kinematics, kin_leader: Kinematics | None) -> Contacts:
+        """This step's contacts for the avoidance layer (pairs within rho0 only)."""
+        if self.leader_links is not None and kin_leader is not None:
+            self.leader_links.update(kin_leader)
+        parts = []
+        if self.measure is not None:
+            seg, vel = self.segments(kin)
+            if self.backend == "exact":
+                g = self.measure.update(t, seg, vel, radii=self._exact_radii)
+            else:
+                g = self.measure.update(t, seg, vel)
+            self.last = g
+            k_idx, m_idx = np.nonzero(g.active)
+            if len(k_idx):
+                points = (
+                    g.robot_point[k_idx, m_idx]
+                    - g.robot_radius[k_idx, None] * g.normal[k_idx, m_idx]
+                )
+                capsule = k_idx if self.whole_robot else np.full(len(k_idx), -1)
+                parts.append(
+                    (
+                        g.distance[k_idx, m_idx],
+                        g.d_dot[k_idx, m_idx],
+                        g.normal[k_idx, m_idx],
+                        points,
+                        capsule,
+                        k_idx * (self.measure.M + 1) + m_idx,
+                    )
+                )
+        if len(self.self_pairs):
+            parts.append(self._self_contacts(kin))
+        if not parts:
+            return Contacts.empty()
+        if len(parts) == 1:
+            return Contacts(*parts[0])
+        return Contacts(*(np.concatenate(p) for p in zip(*parts, strict=True)))
+
+    def _self_contacts(self, kin: Kinematics):
+        a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
+        caps, vel = kin.capsules, kin.capsule_velocities()
+        c = segment_segment(caps[a, 0], caps[a, 1], caps[b, 0], caps[b, 1])
+        radii = self.follower.capsule_radii
+        gap = c.distance - radii[a] - radii[b]
+        diff = c.p - c.q
+        n = np.where(
+            c.distance[:, None] > 1e-12,
+            diff / np.maximum(c.distance, 1e-12)[:, None],
+            np.array([0.0, 0.0, 1.0]),
+        )
+        va = vel[a, 0] + c.s[:, None] * (vel[a, 1] - vel[a, 0])
+        vb = vel[b, 0] + c.t[:, None] * (vel[b, 1] - vel[b, 0])
+        rate = np.einsum("pi,pi->p", va - vb, n)
+        near = gap <= self.rho0
+        pa = c.p - radii[a, None] * n
+        pb = c.q + radii[b, None] * n
+        base = 10**6
+        keys = base + np.arange(len(a))
+        return (
+            np.concatenate([gap[near], gap[near]]),
+            np.concatenate([rate[near], rate[near]]),
+            np.concatenate([n[near], -n[near]]),
+            np.concatenate([pa[near], pb[near]]),
+            np.concatenate([a[near], b[near]]),
+            np.concatenate([keys[near], keys[near] + len(a)]),
+        )
