@@ -95,12 +95,15 @@ class ConvexPairEstimator:
         cb, rb = shape_b.bounding_sphere()
         self._bounds = ((ca, ra if np.isfinite(ra) else 1.0), (cb, rb if np.isfinite(rb) else 1.0))
         self._cap = step_cap * min(self._bounds[0][1], self._bounds[1][1])
-        self.psi_a: np.ndarray | None = None  # in a's frame
-        self.psi_b: np.ndarray | None = None  # in b's frame
+        self.reset()
 
     def reset(self) -> None:
         """Forget the warm start."""
-        self.psi_a = self.psi_b = None
+        self.psi_a: np.ndarray | None = None  # in a's frame
+        self.psi_b: np.ndarray | None = None  # in b's frame
+        self._delta = [self._cap, self._cap]
+        self._t_prev = [np.zeros(3), np.zeros(3)]
+        self._t_len = [0.0, 0.0]
 
     def _start(self, Ra, pa, Rb, pb):
         (ca, ra), (cb, rb) = self._bounds
@@ -138,6 +141,16 @@ class ConvexPairEstimator:
         na, gna = _unit(ga)
         nb, gnb = _unit(gb)
         cap = self._cap
+        # Trust radii as in the segment estimator: halve when the last step left the surface
+        # by more than a quarter of its length or reversed, double back otherwise.
+        off = (abs(float(za)) / gna if gna > 0 else 0.0, abs(float(zb)) / gnb if gnb > 0 else 0.0)
+        for k in range(2):
+            tl = self._t_len[k]
+            if tl <= 1e-12 or off[k] < 0.05 * tl:
+                self._delta[k] = min(2.0 * self._delta[k], cap)
+            elif off[k] > 0.25 * tl:
+                self._delta[k] = min(self._delta[k], 0.5 * tl)
+            self._delta[k] = max(self._delta[k], 1e-6 * cap)
 
         def proj(z, g, gn):
             if gn == 0.0:
@@ -151,8 +164,8 @@ class ConvexPairEstimator:
         D = xb - xa
         I3 = np.eye(3)
         Sa, Sb = I3 - np.outer(na, na), I3 - np.outer(nb, nb)
-        la = max(float(na @ D), 0.0) / gna if gna > 0 else 0.0
-        lb = max(float(-(nb @ D)), 0.0) / gnb if gnb > 0 else 0.0
+        la = abs(float(na @ D)) / gna if gna > 0 else 0.0
+        lb = abs(float(nb @ D)) / gnb if gnb > 0 else 0.0
         J = np.zeros((6, 6))
         J[:3, :3] = Sa @ ((1.0 + self.mu) * I3 + la * ha) @ Sa + np.outer(na, na)
         J[3:, 3:] = Sb @ ((1.0 + self.mu) * I3 + lb * hb) @ Sb + np.outer(nb, nb)
@@ -165,10 +178,14 @@ class ConvexPairEstimator:
             t = rhs
         if float(t @ rhs) <= 0.0:
             t = rhs
-        for sl in (slice(0, 3), slice(3, 6)):
+        for k, sl in enumerate((slice(0, 3), slice(3, 6))):
             ln = float(np.linalg.norm(t[sl]))
-            if ln > cap:
-                t[sl] *= cap / ln
+            if ln > self._delta[k]:
+                t[sl] *= self._delta[k] / ln
+            if float(t[sl] @ self._t_prev[k]) < 0.0:
+                self._delta[k] *= 0.5
+            self._t_prev[k] = t[sl].copy()
+            self._t_len[k] = float(np.linalg.norm(t[sl]))
         self.psi_a = Ra.T @ (xa + t[:3] - pa)
         self.psi_b = Rb.T @ (xb + t[3:] - pb)
 
@@ -192,21 +209,35 @@ class ConvexPairEstimator:
         xb = Rb @ self.psi_b + pb
         diff = xa - xb
         n, d = _unit(diff)
-        # Overlap: a's point inside b or b's point inside a.
-        zab, gab, _ = _eval(self.b, Rb.T @ (xa - pb), 1)
-        zba, gba, _ = _eval(self.a, Ra.T @ (xb - pa), 1)
-        pen = bool(zab < 0.0 or zba < 0.0)
+        na = Ra @ _unit(_eval(self.a, self.psi_a, 1)[1])[0]
+        nb = Rb @ _unit(_eval(self.b, self.psi_b, 1)[1])[0]
+        # Overlap: a point of one inside the other; the two points met where the boundaries
+        # cross (normals not opposite: not a mere touch); or a pair facing away from each
+        # other, which separated convex shapes never settle in (a spurious equilibrium of
+        # (4.32)-(4.33) when they overlap).
+        zab = float(_eval(self.b, Rb.T @ (xa - pb), 1)[0])
+        zba = float(_eval(self.a, Ra.T @ (xb - pa), 1)[0])
+        facing_away = d > 1e-9 and (float(na @ diff) > 0.5 * d or float(nb @ diff) < -0.5 * d)
+        touch_cross = d <= 1e-9 and float(na @ nb) > -1.0 + 1e-6
+        pen = zab < 0.0 or zba < 0.0 or touch_cross or facing_away
         if pen:
-            depth = max(
-                -float(zab) / max(float(np.linalg.norm(gab)), 1e-300),
-                -float(zba) / max(float(np.linalg.norm(gba)), 1e-300),
-                0.0,
-            )
-            n = Rb @ _unit(gab)[0] if zab < 0.0 else -(Ra @ _unit(gba)[0])
-            d = -depth
+            d = -self._overlap(Ra, pa, Rb, pb)
+            n = nb
         elif d == 0.0:
-            n = Rb @ _unit(_eval(self.b, self.psi_b, 1)[1])[0]
-        return ClosestPair(float(d), xa, xb, n, pen)
+            n = nb
+        return ClosestPair(float(d), xa, xb, n, bool(pen))
+
+    def _overlap(self, Ra, pa, Rb, pb) -> float:
+        """A rough penetration depth: over samples of the segment between the bounding
+        centres, the largest first-order depth into both shapes at once."""
+        (ca, _), (cb, _) = self._bounds
+        s = np.linspace(0.0, 1.0, 17)[:, None]
+        x = (Ra @ ca + pa) * (1 - s) + (Rb @ cb + pb) * s
+        za, ga, _ = _eval(self.a, (x - pa) @ Ra, 1)
+        zb, gb, _ = _eval(self.b, (x - pb) @ Rb, 1)
+        da = -za / np.maximum(np.linalg.norm(ga, axis=1), 1e-300)
+        db = -zb / np.maximum(np.linalg.norm(gb, axis=1), 1e-300)
+        return float(max(np.max(np.minimum(da, db)), 0.0))
 
 
 def closest_points_convex(

@@ -7,7 +7,7 @@ Shape to coal (all in the shape frame; coal's Capsule/Cylinder are centred on th
 escort                                coal
 ====================================  ===========================================
 Sphere (3-D)                          Sphere(r)
-Sphere (planar circle, a prism)       Cylinder(r, 2 L) along z
+Sphere (planar circle, a prism)       Capsule(r, 2 L) along z
 Ellipsoid (3-D)                       Ellipsoid(radii)
 Box (3-D / planar rectangle)          Box(2 h) / Box(2 h_x, 2 h_y, 2 L)
 HalfSpace (3-D or planar)             Halfspace(n, d): the solid n . x <= d, as ours
@@ -82,7 +82,7 @@ def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.n
     if isinstance(shape, Sphere):
         if shape.dim == 3:
             return [(coal.Sphere(shape.radius), np.eye(3), shape.center.copy())]
-        return [(coal.Cylinder(shape.radius, 2.0 * L), np.eye(3), shape.center.copy())]
+        return [(coal.Capsule(shape.radius, 2.0 * L), np.eye(3), shape.center.copy())]
     if isinstance(shape, Ellipsoid) and shape.dim == 3:
         return [(coal.Ellipsoid(shape.radii.copy()), shape.rotation, shape.center.copy())]
     if isinstance(shape, Box):
