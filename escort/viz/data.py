@@ -21,6 +21,7 @@ from escort.errors import EscortError
 __all__ = [
     "AVOIDANCE_KEYS",
     "RunData",
+    "Witness",
     "atomic_write",
     "decimation_indices",
     "load_run",
@@ -66,6 +67,17 @@ class _LazyLog(Mapping):
 
     def close(self) -> None:
         self._npz.close()
+
+
+@dataclass(frozen=True)
+class Witness:
+    """Closest-point pairs: distance (T, B, Q) [m], robot and obstacle points (T, B, Q, 3)."""
+
+    distance: np.ndarray
+    robot_point: np.ndarray
+    obstacle_point: np.ndarray
+    bodies: list[str]
+    pairs: list[str]
 
 
 @dataclass
@@ -126,6 +138,39 @@ class RunData:
             P = self.log["clearance"].shape[2]
             names = (names + [f"pair {j}" for j in range(len(names), P)])[:P]
         return names
+
+    def witness(self):
+        """The closest-point lines of the log: ``Witness`` or None without witness points.
+
+        The witness arrays are (T, B, Q, 3) over the controller's bodies B (every follower
+        capsule, or one tool sphere when only the end effector avoids) and pairs Q. Their
+        distances come from ``clearance`` when its shape matches, else from
+        ``estimated_distance``, else from the points themselves.
+        """
+        if not self.has("closest_robot_point", "closest_obstacle_point"):
+            return None
+        return self.cached("witness", self._witness)
+
+    def _witness(self):
+        rp = self.log["closest_robot_point"]
+        op = self.log["closest_obstacle_point"]
+        if rp.ndim != 4 or rp.shape != op.shape or rp.shape[1] * rp.shape[2] == 0:
+            return None
+        shape = rp.shape[:3]
+        if self.has("clearance") and self.log["clearance"].shape == shape:
+            d = self.log["clearance"]
+        elif self.has("estimated_distance") and self.log["estimated_distance"].shape == shape:
+            d = self.log["estimated_distance"]
+        else:
+            d = np.linalg.norm(rp - op, axis=-1)
+        caps = list(self.robot_scene("follower").get("capsule_names", []))
+        B = shape[1]
+        bodies = (
+            caps if len(caps) == B else (["tool"] if B == 1 else [f"body {k}" for k in range(B)])
+        )
+        pairs = self.pair_names()
+        pairs = (pairs + [f"pair {j}" for j in range(len(pairs), shape[2])])[: shape[2]]
+        return Witness(d, rp, op, bodies, pairs)
 
     def has(self, *keys: str) -> bool:
         return all(k in self.log for k in keys)

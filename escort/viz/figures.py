@@ -831,6 +831,9 @@ def fig_planar_snapshots(run: RunData) -> Figure | None:
     pts = [fc[..., :2].reshape(-1, 2)]
     if lc is not None:
         pts.append(lc[..., :2].reshape(-1, 2))
+    for key in ("reference_position", "follower_position"):
+        if run.has(key):
+            pts.append(run.log[key][idx, :2])
     pts.extend(_obstacle_extents(run))
     allp = np.concatenate(pts)
     lo, hi = allp.min(axis=0) - 0.35, allp.max(axis=0) + 0.35
@@ -863,10 +866,11 @@ def fig_planar_snapshots(run: RunData) -> Figure | None:
                 )
             joints = np.concatenate([caps[i, :, 0, :2], caps[i, -1:, 1, :2]])
             ax.plot(joints[:, 0], joints[:, 1], "o", color="k", ms=2.5, zorder=4)
-        if run.has_avoidance:
-            d = run.log["clearance"][i]  # (Kf, P)
-            rp = run.log["closest_robot_point"][i][..., :2]
-            op = run.log["closest_obstacle_point"][i][..., :2]
+        w = run.witness()
+        if w is not None:
+            d = w.distance[i]  # (B, Q)
+            rp = w.robot_point[i][..., :2]
+            op = w.obstacle_point[i][..., :2]
             show = d < 2 * rho0
             segs = np.stack([rp[show], op[show]], axis=1)
             if len(segs):
@@ -891,11 +895,14 @@ def fig_planar_snapshots(run: RunData) -> Figure | None:
         ax.set_xlabel("x [m]")
     for ax in axs[:, 0]:
         ax.set_ylabel("y [m]")
-    fig.suptitle(
-        "Snapshots: follower (orange), leader (blue), obstacles (grey), shortest-distance lines",
-        fontweight="bold",
-        fontsize=10,
-    )
+    parts = ["follower (orange)"]
+    if lc is not None:
+        parts.append("leader (blue)")
+    if run.obstacles:
+        parts.append("obstacles (grey)")
+    if run.witness() is not None:
+        parts.append("shortest-distance lines")
+    fig.suptitle("Snapshots: " + ", ".join(parts), fontweight="bold", fontsize=10)
     sm = ScalarMappable(norm=norm, cmap=DISTANCE_CMAP)
     fig.colorbar(sm, ax=axs, label="distance [m]", shrink=0.8, pad=0.01)
     h, labels = axs.flat[0].get_legend_handles_labels()

@@ -77,10 +77,9 @@ def _scene_bounds(run: RunData, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return allp.min(axis=0), allp.max(axis=0)
 
 
-def _selected_pairs(run: RunData, rho0: float) -> list[tuple[int, int]]:
-    """The follower-capsule/obstacle pairs whose closest-point line the replay draws."""
-    c = run.log["clearance"]  # (T, Kf, P)
-    closest = c.min(axis=0)  # (Kf, P)
+def _selected_pairs(distance: np.ndarray, rho0: float) -> list[tuple[int, int]]:
+    """The (body, pair) indices whose closest-point line the replay draws."""
+    closest = distance.min(axis=0)  # (B, Q)
     order = np.argsort(closest, axis=None)
     pairs = []
     for flat in order[:MAX_LINES]:
@@ -155,20 +154,16 @@ def replay_payload(
     # Closest-point lines and per-frame readouts.
     rho0 = run.rho0 or 0.3
     lines = []
-    if run.has_avoidance and run.has("closest_robot_point", "closest_obstacle_point"):
-        pairs = _selected_pairs(run, rho0)
+    w = run.witness() if run.has_avoidance else None
+    if w is not None:
+        pairs = _selected_pairs(w.distance, rho0)
         if pairs:
             ks, ps = np.array(pairs).T
-            c = run.log["clearance"][idx]
-            pk.add("line_distance", c[:, ks, ps])
-            pk.add("line_robot", run.log["closest_robot_point"][idx][:, ks, ps])
-            pk.add("line_obstacle", run.log["closest_obstacle_point"][idx][:, ks, ps])
-            names = run.pair_names()
-            fnames = robots.get("follower", {}).get("names", [])
-            lines = [
-                {"capsule": fnames[k] if k < len(fnames) else str(k), "obstacle": names[p]}
-                for k, p in pairs
-            ]
+            pk.add("line_distance", w.distance[idx][:, ks, ps])
+            pk.add("line_robot", w.robot_point[idx][:, ks, ps])
+            pk.add("line_obstacle", w.obstacle_point[idx][:, ks, ps])
+            lines = [{"capsule": w.bodies[k], "obstacle": w.pairs[p]} for k, p in pairs]
+    if run.has_avoidance:
         pk.add("min_clearance", run.log["clearance"][idx].min(axis=(1, 2)))
     if run.has("position_error"):
         pk.add("error_norm", np.linalg.norm(run.log["position_error"][idx], axis=1))

@@ -108,7 +108,7 @@ def _fmt(value, scale: float = 1.0) -> str:
             return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
         return f"{v:.3e}"
     if isinstance(value, dict):
-        return " / ".join(f"{k} {_fmt(v, scale)}" for k, v in value.items())
+        return "<br>".join(f"{html.escape(str(k))} {_fmt(v, scale)}" for k, v in value.items())
     return html.escape(str(value))
 
 
@@ -266,7 +266,7 @@ def _file_links(run: RunData) -> str:
 _LEGEND = """
 <div class="legend" aria-label="legend">
   <div><span class="swatch" style="background:#e6550d"></span>follower
-    <span class="swatch" style="background:#1f77b4;opacity:.85"></span>leader</div>
+    __LEADER__</div>
   <div>__OBSTACLE__<span class="swatch dot" style="background:#d62728"></span>reference</div>
   __LINES__
 </div>
@@ -294,7 +294,16 @@ def _page(run: RunData, infos: Sequence[FigureInfo], meta: dict, blob: bytes) ->
         if meta.get("obstacles")
         else ""
     )
-    legend = _LEGEND.replace("__LINES__", lines_legend).replace("__OBSTACLE__", obstacle)
+    leader = (
+        '<span class="swatch" style="background:#1f77b4;opacity:.85"></span>leader'
+        if "leader" in meta.get("robots", {})
+        else ""
+    )
+    legend = (
+        _LEGEND.replace("__LINES__", lines_legend)
+        .replace("__OBSTACLE__", obstacle)
+        .replace("__LEADER__", leader)
+    )
     title = html.escape(run.name)
     planar = " <small>planar</small>" if run.planar else ""
     scenario = (

@@ -252,3 +252,29 @@ def test_degree_parameters_are_read():
     # rotated by 90 degrees about z: the long side lies along y
     assert fn(np.array([0.0, 0.25, 0.0])) < 0
     assert fn(np.array([0.25, 0.0, 0.0])) > 0
+
+
+@pytest.mark.parametrize("fixture", ["run3d", "run_planar"])
+def test_tool_only_witness_points(request, tmp_path, fixture):
+    """End-effector-only avoidance logs witness points of one body (the tool), while the
+    exact clearance still covers every capsule: the report draws the tool's lines."""
+    src = request.getfixturevalue(fixture)
+    run = tmp_path / "run"
+    shutil.copytree(src, run, ignore=shutil.ignore_patterns("figures", "report.html"))
+    with np.load(run / "log.npz") as log:
+        arrays = {k: log[k] for k in log.files}
+    for key in ("closest_robot_point", "closest_obstacle_point", "estimated_distance"):
+        arrays[key] = arrays[key][:, -1:]
+    np.savez(run / "log.npz", **arrays)
+    loaded = load_run(run)
+    w = loaded.witness()
+    assert w.bodies == ["tool"]
+    assert w.distance.shape == arrays["estimated_distance"].shape
+    meta, _ = replay_payload(loaded)
+    assert meta["lines"]
+    assert {line["capsule"] for line in meta["lines"]} == {"tool"}
+    if fixture == "run_planar":
+        from escort.viz.figures import write_run_figures
+
+        (info,) = write_run_figures(loaded, names=["planar_snapshots"], formats=("png",))
+        assert info.png.is_file()

@@ -284,17 +284,28 @@
     }
 
     // ------------------------------------------------------------------ camera views
+    function fitDistance(halfW, halfH) {
+      // distance at which a (2 halfW) x (2 halfH) rectangle fills the view, with a margin
+      const tan = Math.tan((camera.fov * Math.PI) / 360);
+      return (1.4 * Math.max(halfH, halfW / camera.aspect) + 0.1) / tan;
+    }
     function view(name) {
-      const dist = radius * 2.2;
+      let dist = radius * 2.3;
       controls.target.copy(center);
       camera.up.set(0, 0, 1);
       let dir;
+      const size = hi.clone().sub(lo).multiplyScalar(0.5);
       if (name === "top" || (name === "iso" && meta.planar)) {
         camera.up.set(0, 1, 0);
         dir = new THREE.Vector3(0, 0, 1);
-      } else if (name === "front") dir = new THREE.Vector3(0, -1, 0);
-      else if (name === "side") dir = new THREE.Vector3(1, 0, 0);
-      else dir = new THREE.Vector3(1.3, -1.7, 1.0).normalize();
+        dist = fitDistance(size.x, size.y) + size.z;
+      } else if (name === "front") {
+        dir = new THREE.Vector3(0, -1, 0);
+        dist = fitDistance(size.x, size.z) + size.y;
+      } else if (name === "side") {
+        dir = new THREE.Vector3(1, 0, 0);
+        dist = fitDistance(size.y, size.z) + size.x;
+      } else dir = new THREE.Vector3(1.3, -1.7, 1.0).normalize();
       camera.position.copy(center).addScaledVector(dir, dist);
       camera.lookAt(center);
       controls.update();
@@ -500,9 +511,9 @@
         if (planar) {
           // a planar half-space: a slab on its solid side, as thick as the planar shapes
           const depth = Math.max(radius * 0.15, 0.1);
-          const slab = new THREE.Mesh(new THREE.BoxGeometry(size, depth, 0.12), solid);
-          const tangent = new THREE.Vector3(-n.y, n.x, 0);
-          slab.quaternion.setFromRotationMatrix(new THREE.Matrix4().makeBasis(tangent, n, Z));
+          const slab = new THREE.Mesh(new THREE.BoxGeometry(depth, size, 0.12), solid);
+          const tangent = new THREE.Vector3(-n.y, n.x, 0);  // n x tangent = z: right-handed
+          slab.quaternion.setFromRotationMatrix(new THREE.Matrix4().makeBasis(n, tangent, Z));
           const c = center.clone().addScaledVector(n, item.offset - n.dot(center));
           c.z = 0;
           slab.position.copy(c).addScaledVector(n, -depth / 2);
