@@ -6,8 +6,9 @@ robot. Output: what the task-space controller adds to its loops.
 
 - Each contact's repulsive acceleration is F(d, d_dot) n (a field of :mod:`repulsion`).
 - **End effector only** (6.3): the forces act on the tool point; W_p = sum F n, W_o = 0
-  (5.19)-(5.20). The projected error uses the free-space projector of the contact normals
-  (one contact: S(n), 6.11; several: the intersection of their tangent planes, 6.10).
+  (5.19)-(5.20). The projected error uses the free-space projector of the normals of every
+  contact within the influence distance (one contact: S(n), 6.11; several: the intersection
+  of their tangent planes, 6.10).
 - **Whole robot** (6.9): each force at its robot point p maps to the end effector by
   J^-T J_p^T F_p (5.33), with the damped inverse; the *mapped* forces are summed (not the
   raw ones: figure 5.3, example 5.35-5.36), computed as W = J^-T (sum_p J_p^T F_p) with one
@@ -167,11 +168,13 @@ class Avoidance:
                     W[: self.rows] += np.linalg.solve(
                         J @ J.T + self.damping2 * np.eye(self.rows), J @ u_c
                     )
-            normals = contacts.normal[pushing]
-            P = free_space_projector(normals)
+            # Every contact within the influence distance counts for the projection, not only
+            # those pushing now: the time-to-collision field lets the tool rest against a
+            # wall with a vanishing force, and the wall still blocks that direction.
+            P = free_space_projector(contacts.normal)
             norm = float(np.linalg.norm(W[:3]))
             n = W[:3] / norm if norm > 0.0 else zero3
-            key = tuple(contacts.key[pushing].tolist())
+            key = tuple(contacts.key.tolist())
         g = zero3
         if self.use_gamma:
             P_dot, P_ddot = self.position_history.update(P, key)

@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from escort.errors import ModelError, UnreachablePose
 from escort.robot.ik import IKSolution, numerical_ik
+from escort.vec3 import cross
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -434,12 +435,18 @@ class Kinematics:
         """
         J = self.joint_jacobians
         points = np.asarray(points, dtype=float).reshape(-1, 3)
-        Jp = J[:3].T[None] + np.cross(J[3:].T[None], points[:, None, :])  # (P, nq, 3)
+        Jp = J[:3].T[None] + cross(J[3:].T[None], points[:, None, :])  # (P, nq, 3)
         mask = self.robot.capsule_support[np.asarray(capsules, dtype=int).reshape(-1)]
         return np.where(mask[:, :, None], Jp, 0.0).transpose(0, 2, 1)
 
     def capsule_velocities(self) -> np.ndarray:
-        """World velocities (K, 2, 3) [m/s] of the capsule segment end points."""
-        K = self.robot.n_capsules
-        Jp = self.point_jacobians(np.repeat(np.arange(K), 2), self.capsules.reshape(-1, 3))
-        return (Jp @ self.dq).reshape(K, 2, 3)
+        """World velocities (K, 2, 3) [m/s] of the capsule segment end points.
+
+        Each capsule moves with its carrying joint's twist [v_O; omega] (world axes, at the
+        world origin), the sum of the supporting joint Jacobian columns times dq; an end
+        point p moves at v_O + omega x p.
+        """
+        twists = (self.joint_jacobians * self.dq) @ self.robot.capsule_support.T  # (6, K)
+        v, w = twists[:3].T[:, None, :], twists[3:].T[:, None, :]  # (K, 1, 3)
+        p = self.capsules
+        return v + cross(w, p)

@@ -183,6 +183,7 @@ class Simulation:
                 ee_radius=av.ee_radius,
                 backend=av.backend,
                 estimator=av.estimator,
+                ignore=self._ignored_pairs(),
             )
         except EscortError as exc:
             raise self.scenario.fail(["avoidance"], str(exc)) from exc
@@ -198,6 +199,7 @@ class Simulation:
                 self.follower.upper,
                 av.joint_limit_eta,
                 np.deg2rad(av.joint_limit_rho0_deg),
+                max_force=av.max_force,
             )
         c = spec.follower.controller
         task = isinstance(c, schema.TaskSpaceSpec)
@@ -213,6 +215,20 @@ class Simulation:
             joint_limits=limits,
             planar=self.follower.planar,
         )
+
+    def _ignored_pairs(self) -> dict[int, list[int]]:
+        names = list(self.follower.capsule_names)
+        out = {}
+        for j, spec in enumerate(self.scenario.spec.obstacles):
+            for i, name in enumerate(spec.ignore):
+                if name not in names:
+                    raise self.scenario.fail(
+                        ["obstacles", j, "ignore", i],
+                        f"unknown follower capsule {name!r} (capsules: {', '.join(names)})",
+                    )
+            if spec.ignore:
+                out[j] = [names.index(n) for n in spec.ignore]
+        return out
 
     def _controller(self, spec):
         if isinstance(spec, schema.TaskSpaceSpec):
@@ -356,8 +372,8 @@ def _log_fields(sim: Simulation) -> dict[str, tuple[int, ...]]:
             "contact_normal": (3,),
             "active_contacts": (),
         }
-        if world.measure is not None:
-            Ke, P = world.K, len(world.obstacles)
+        if world.n_measured:
+            Ke, P = world.K, world.n_measured
             fields |= {
                 "estimated_distance": (Ke, P),
                 "closest_robot_point": (Ke, P, 3),
@@ -459,11 +475,16 @@ class RunStats:
             self.repulsion[k] = math.sqrt(float(step.avoid.W @ step.avoid.W))
             g = world.last
             if g is not None and g.active.any():
+                # compare what the controller measured with coal, pair by pair
                 rows = clearance[:Kf] if world.whole_robot else clearance[Kf:]
-                cols = min(g.distance.shape[1], rows.shape[1])
-                active = g.active[:, :cols]
-                err = np.abs(g.distance[:, :cols] - rows[:, :cols])[active]
-                self.estimator_errors.append(err)
+                M = world.n_obstacles
+                cols = list(range(M))
+                if world.Kl and rows.shape[1] > M:
+                    cols += [M + k for k in range(world.Kl)]
+                est = g.distance[:, : len(cols)]
+                exact = rows[:, cols]
+                active = g.active[:, : len(cols)] & np.isfinite(exact)
+                self.estimator_errors.append(np.abs(est - exact)[active])
 
 
 def simulate(
@@ -577,9 +598,10 @@ def _record(recorder, sim: Simulation, k: int, step: Step, us: float) -> None:
             avoid.normal,
             (float(np.count_nonzero(avoid.force)),),
         ]
-        if world.measure is not None:
+        if world.n_measured:
             g = world.last
-            parts += [g.distance.ravel(), g.robot_surface_point().ravel(), g.obstacle_point.ravel()]
+            finite = np.where(np.isfinite(g.distance), g.distance, np.nan)
+            parts += [finite.ravel(), g.robot_point.ravel(), g.obstacle_point.ravel()]
     recorder.append(parts)
 
 

@@ -235,6 +235,10 @@ class ObstacleSpec(Strict):
     name: str | None = None
     shape: dict[str, Any]
     motion: dict[str, Any] = Field(default_factory=lambda: {"kind": "static"})
+    ignore: list[str] = Field(
+        default_factory=list,
+        description="follower capsules that may touch this obstacle (a base on its floor)",
+    )
 
 
 class AvoidanceSpec(Strict):
@@ -244,7 +248,10 @@ class AvoidanceSpec(Strict):
     eta: PositiveFloat = 1.0
     rho0: PositiveFloat = 0.3
     t0: PositiveFloat = 1.0
-    max_force: PositiveFloat | None = None
+    max_force: PositiveFloat | None = Field(
+        default=1000.0,
+        description="cap on each repulsive acceleration, m/s^2 (keeps discrete steps finite)",
+    )
     whole_robot: bool = False
     ee_radius: PositiveFloat | None = Field(
         default=None, description="radius of the end-effector sphere, m (default: last capsule's)"

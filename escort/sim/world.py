@@ -22,7 +22,7 @@ distance between every follower capsule and every obstacle and leader capsule: t
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import coal
 import numpy as np
@@ -32,7 +32,7 @@ from escort.errors import EscortError, ScenarioError
 from escort.geometry import MOTIONS, SHAPES, DistanceEstimator, ExactDistance, Obstacle
 from escort.geometry.exact import to_coal
 from escort.geometry.motion import LinkMotion
-from escort.geometry.segment import segment_segment
+from escort.geometry.segment import segment_segment_grid
 from escort.geometry.shapes import Capsule
 from escort.robot.model import Kinematics, Robot
 
@@ -203,6 +203,7 @@ class ClearanceJudge:
         obstacles: list[Obstacle],
         leader: Robot | None,
         ee_radius: float | None = None,
+        ignore: dict[int, list[int]] | None = None,
     ):
         caps = follower.capsules(q0)
         self.caps = [
@@ -250,6 +251,8 @@ class ClearanceJudge:
             self.M + k for k in range(len(self.leader_caps))
         ]
         self.n_columns = self.M + len(self.leader_caps)
+        # pairs that are not judged (capsule k may touch obstacle j): reported as +inf
+        self.skip = {(k, j) for j, caps_ in (ignore or {}).items() for k in caps_}
         self.req = coal.DistanceRequest()
         self.req.enable_signed_distance = True
         self.res = coal.DistanceResult()
@@ -281,9 +284,12 @@ class ClearanceJudge:
         out = np.full((len(self.caps), self.n_columns), math.inf)
         req, res = self.req, self.res
         cols = self.columns
+        skip = self.skip
         for k, tf in enumerate(self.cap_tf):
             row = out[k]
             for fn, col, other in zip(self.fns[k], cols, others, strict=True):
+                if skip and (k, col) in skip:
+                    continue
                 d = fn(tf, other, req, res)
                 if d < row[col]:
                     row[col] = d
@@ -293,8 +299,24 @@ class ClearanceJudge:
 # ---- the world -------------------------------------------------------------------------------
 
 
+class MeasuredPairs(NamedTuple):
+    """What the controller measured this step, for the log: robot bodies (Ke) x obstacles
+    (M environment obstacles, then the Kl leader capsules when they are obstacles)."""
+
+    distance: np.ndarray  # (Ke, P) [m]
+    robot_point: np.ndarray  # (Ke, P, 3) on the robot body's surface
+    obstacle_point: np.ndarray  # (Ke, P, 3)
+    active: np.ndarray  # (Ke, P) within rho0
+
+
 class World:
-    """Obstacles, leader links and the distance measurement of a run (module docstring)."""
+    """Obstacles, leader links and the distance measurement of a run (module docstring).
+
+    The environment's obstacles go through the distance estimator (or coal); the leader's
+    capsules and the follower's own non-adjacent capsule pairs are capsules, so their
+    closest points are the exact closed-form segment-segment solution, computed for all of
+    them in one vectorized call.
+    """
 
     def __init__(
         self,
@@ -312,37 +334,48 @@ class World:
         backend: str = "estimator",
         estimator: dict | None = None,
         judge_leader: bool = True,
+        ignore: dict[int, list[int]] | None = None,
     ) -> None:
+        """``ignore`` maps an environment obstacle's index to the follower capsules that may
+        touch it (neither measured nor judged: a robot's base standing on its floor)."""
         self.follower = follower
         self.environment = list(obstacles)
         self.leader_links = (
             LeaderLinks(leader, q0_leader) if (leader is not None and leader_links) else None
         )
-        all_obstacles = self.environment + (
+        self.obstacles = self.environment + (
             self.leader_links.obstacles if self.leader_links else []
         )
-        self.obstacles = all_obstacles
         self.whole_robot = whole_robot
         self.ee_radius = float(follower.capsule_radii[-1] if ee_radius is None else ee_radius)
         K = follower.n_capsules if whole_robot else 1
-        radii = follower.capsule_radii if whole_robot else self.ee_radius
+        self.radii = follower.capsule_radii.copy() if whole_robot else np.array([self.ee_radius])
         self.K = K
+        self.rho0 = float(rho0)
         self._point_segment = np.zeros((1, 2, 3))
         self._point_velocity = np.zeros((1, 2, 3))
+        self.ignore = {int(j): list(caps) for j, caps in (ignore or {}).items()}
+        M = len(self.environment)
+        mask = None
+        if self.ignore and whole_robot:
+            mask = np.ones((K, M), dtype=bool)
+            for j, caps in self.ignore.items():
+                mask[caps, j] = False
+        self._mask = mask
+        self.backend = backend
         self.measure = None
-        if all_obstacles:
+        if self.environment:
             if backend == "exact":
-                self.measure = ExactDistance(all_obstacles, rho0=rho0)
-                self._exact_radii = radii
+                self.measure = ExactDistance(self.environment, rho0=rho0)
             else:
                 self.measure = DistanceEstimator(
-                    all_obstacles, K, radii, rho0=rho0, **(estimator or {})
+                    self.environment, K, self.radii, rho0=rho0, pair_mask=mask, **(estimator or {})
                 )
-        self.backend = backend
         self.self_pairs = np.array(
             follower.self_collision_pairs if (self_collision and whole_robot) else [], dtype=int
         ).reshape(-1, 2)
-        self.rho0 = float(rho0)
+        self.Kl = len(self.leader_links.lengths) if self.leader_links is not None else 0
+        self.leader_radii = self.leader_links.radii if self.leader_links is not None else None
         leader_for_judge = leader if (leader is not None and judge_leader) else None
         self.judge = ClearanceJudge(
             follower,
@@ -350,15 +383,21 @@ class World:
             self.environment,
             leader_for_judge,
             ee_radius=None if whole_robot else self.ee_radius,
+            ignore=self.ignore,
         )
-        self.last = None  # the geometry Contacts of the last sense()
+        self.last: MeasuredPairs | None = None
 
     @property
     def n_obstacles(self) -> int:
         return len(self.environment)
 
+    @property
+    def n_measured(self) -> int:
+        """Columns of :class:`MeasuredPairs`: environment obstacles, then leader capsules."""
+        return len(self.environment) + self.Kl
+
     def segments(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
-        """The bodies the estimator measures: capsules, or the tool point (a point segment)."""
+        """The bodies measured: capsules, or the tool point (a point segment)."""
         if self.whole_robot:
             return kin.capsules, kin.capsule_velocities()
         seg, vel = self._point_segment, self._point_velocity
@@ -368,66 +407,99 @@ class World:
 
     def sense(self, t: float, kin: Kinematics, kin_leader: Kinematics | None) -> Contacts:
         """This step's contacts for the avoidance layer (pairs within rho0 only)."""
-        if self.leader_links is not None and kin_leader is not None:
-            self.leader_links.update(kin_leader)
-        parts = []
+        seg, vel = self.segments(kin)
+        K, M = self.K, len(self.environment)
+        P = M + self.Kl
+        distance = np.full((K, P), np.inf)
+        rate = np.zeros((K, P))
+        normal = np.zeros((K, P, 3))
+        robot_point = np.zeros((K, P, 3))
+        obstacle_point = np.zeros((K, P, 3))
         if self.measure is not None:
-            seg, vel = self.segments(kin)
             if self.backend == "exact":
-                g = self.measure.update(t, seg, vel, radii=self._exact_radii)
+                g = self.measure.update(t, seg, vel, radii=self.radii, pair_mask=self._mask)
             else:
                 g = self.measure.update(t, seg, vel)
-            self.last = g
-            k_idx, m_idx = np.nonzero(g.active)
-            if len(k_idx):
-                points = (
-                    g.robot_point[k_idx, m_idx]
-                    - g.robot_radius[k_idx, None] * g.normal[k_idx, m_idx]
-                )
-                capsule = k_idx if self.whole_robot else np.full(len(k_idx), -1)
-                parts.append(
-                    (
-                        g.distance[k_idx, m_idx],
-                        g.d_dot[k_idx, m_idx],
-                        g.normal[k_idx, m_idx],
-                        points,
-                        capsule,
-                        k_idx * (self.measure.M + 1) + m_idx,
-                    )
-                )
-        if len(self.self_pairs):
-            parts.append(self._self_contacts(kin))
-        if not parts:
-            return Contacts.empty()
-        if len(parts) == 1:
-            return Contacts(*parts[0])
-        return Contacts(*(np.concatenate(p) for p in zip(*parts, strict=True)))
-
-    def _self_contacts(self, kin: Kinematics):
-        a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
-        caps, vel = kin.capsules, kin.capsule_velocities()
-        c = segment_segment(caps[a, 0], caps[a, 1], caps[b, 0], caps[b, 1])
-        radii = self.follower.capsule_radii
-        gap = c.distance - radii[a] - radii[b]
-        diff = c.p - c.q
-        n = np.where(
-            c.distance[:, None] > 1e-12,
-            diff / np.maximum(c.distance, 1e-12)[:, None],
-            np.array([0.0, 0.0, 1.0]),
+            distance[:, :M] = np.where(g.active | (g.distance <= self.rho0), g.distance, np.inf)
+            if self._mask is not None:
+                distance[:, :M][~self._mask] = np.inf
+            rate[:, :M] = g.d_dot
+            normal[:, :M] = g.normal
+            robot_point[:, :M] = g.robot_surface_point()
+            obstacle_point[:, :M] = g.obstacle_point
+        self_parts = None
+        if self.Kl or len(self.self_pairs):
+            self_parts = self._capsule_pairs(
+                seg, vel, kin, kin_leader, distance, rate, normal, robot_point, obstacle_point
+            )
+        active = distance <= self.rho0
+        self.last = MeasuredPairs(distance, robot_point, obstacle_point, active)
+        k_idx, m_idx = np.nonzero(active)
+        capsule = k_idx if self.whole_robot else np.full(len(k_idx), -1)
+        contacts = Contacts(
+            distance[k_idx, m_idx],
+            rate[k_idx, m_idx],
+            normal[k_idx, m_idx],
+            robot_point[k_idx, m_idx],
+            capsule,
+            k_idx * (P + 1) + m_idx,
         )
-        va = vel[a, 0] + c.s[:, None] * (vel[a, 1] - vel[a, 0])
-        vb = vel[b, 0] + c.t[:, None] * (vel[b, 1] - vel[b, 0])
-        rate = np.einsum("pi,pi->p", va - vb, n)
-        near = gap <= self.rho0
-        pa = c.p - radii[a, None] * n
-        pb = c.q + radii[b, None] * n
-        base = 10**6
-        keys = base + np.arange(len(a))
+        if self_parts is None:
+            return contacts
+        return Contacts(*(np.concatenate(p) for p in zip(contacts, self_parts, strict=True)))
+
+    def _capsule_pairs(
+        self, seg, vel, kin, kin_leader, distance, rate, normal, robot_point, obstacle_point
+    ):
+        """Leader capsules (into the measured columns) and self pairs (returned as contacts),
+        by one closed-form segment-segment grid: robot bodies x [leader capsules, own capsules]."""
+        M, Kl = len(self.environment), self.Kl
+        others_a, others_b, others_v, others_r = [], [], [], []
+        if Kl:
+            lc, lv = kin_leader.capsules, kin_leader.capsule_velocities()
+            others_a.append(lc[:, 0])
+            others_b.append(lc[:, 1])
+            others_v.append(lv)
+            others_r.append(self.leader_radii)
+        own = len(self.self_pairs) > 0
+        if own:
+            others_a.append(seg[:, 0])
+            others_b.append(seg[:, 1])
+            others_v.append(vel)
+            others_r.append(self.radii)
+        b0, b1 = np.concatenate(others_a), np.concatenate(others_b)
+        bv = np.concatenate(others_v)
+        br = np.concatenate(others_r)
+        c = segment_segment_grid(seg[:, 0], seg[:, 1], b0, b1)  # (K, Kl [+ K])
+        gap = c.distance - self.radii[:, None] - br[None, :]
+        diff = c.p - c.q
+        length = np.maximum(c.distance, 1e-12)[..., None]
+        n = np.where(c.distance[..., None] > 1e-12, diff / length, np.array([0.0, 0.0, 1.0]))
+        va = vel[:, None, 0] + c.s[..., None] * (vel[:, None, 1] - vel[:, None, 0])
+        vb = bv[None, :, 0] + c.t[..., None] * (bv[None, :, 1] - bv[None, :, 0])
+        d_dot = np.einsum("kmi,kmi->km", va - vb, n)
+        pa = c.p - self.radii[:, None, None] * n
+        pb = c.q + br[None, :, None] * n
+        if Kl:
+            distance[:, M:] = gap[:, :Kl]
+            rate[:, M:] = d_dot[:, :Kl]
+            normal[:, M:] = n[:, :Kl]
+            robot_point[:, M:] = pa[:, :Kl]
+            obstacle_point[:, M:] = pb[:, :Kl]
+        if not own:
+            return None
+        a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
+        cols = Kl + b
+        g = gap[a, cols]
+        near = g <= self.rho0
+        a, b, cols, g = a[near], b[near], cols[near], g[near]
+        nn = n[a, cols]
+        keys = 10**6 + np.flatnonzero(near)
         return (
-            np.concatenate([gap[near], gap[near]]),
-            np.concatenate([rate[near], rate[near]]),
-            np.concatenate([n[near], -n[near]]),
-            np.concatenate([pa[near], pb[near]]),
-            np.concatenate([a[near], b[near]]),
-            np.concatenate([keys[near], keys[near] + len(a)]),
+            np.concatenate([g, g]),
+            np.concatenate([d_dot[a, cols], d_dot[a, cols]]),
+            np.concatenate([nn, -nn]),
+            np.concatenate([pa[a, cols], pb[a, cols]]),
+            np.concatenate([a, b]),
+            np.concatenate([keys, keys + len(self.self_pairs)]),
         )

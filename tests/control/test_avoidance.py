@@ -107,11 +107,15 @@ def test_end_effector_mode_sums_forces_and_projects_on_every_contact():
     np.testing.assert_allclose(out.W, [F, 0, F, 0, 0, 0])
     np.testing.assert_allclose(out.projector, np.diag([0.0, 1.0, 0.0]), atol=1e-15)
     assert out.extra_orientation is None
-    far = contacts([kin.x], [[1, 0, 0]], [-1], distance=1.0)
+    # beyond rho0 the field is zero, but a reported contact still constrains the projection
+    # (the world reports only pairs within rho0; the TTC field can rest against a wall)
+    far = contacts([kin.x], [[1, 0, 0]], [-1], distance=0.35)
     out = avoid.compute(kin, far, np.zeros(3), np.zeros(3), None)
     np.testing.assert_array_equal(out.W, 0.0)
-    np.testing.assert_array_equal(out.projector, np.eye(3))
+    np.testing.assert_allclose(out.projector, np.diag([0.0, 1.0, 1.0]), atol=1e-15)
     np.testing.assert_array_equal(out.normal, 0.0)
+    none = avoid.compute(kin, Contacts.empty(), np.zeros(3), np.zeros(3), None)
+    np.testing.assert_array_equal(none.projector, np.eye(3))
 
 
 def test_no_contacts_no_nan():
