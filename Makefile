@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: demo test reproduce bench clean
+.PHONY: demo test reproduce bench screenshot clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,9 +27,20 @@ test: $(VENV)/.test-installed
 	$(BIN)/ruff format --check .
 	$(BIN)/pytest
 
+# Every thesis scenario at full length; writes docs/reproduction.md from what it measures.
+reproduce: $(VENV)/.base-installed
+	$(BIN)/python -m escort.sim.reproduce --out runs/reproduce --doc docs/reproduction.md
+
 bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/robot_bench.py
+	$(BIN)/python benchmarks/distance_bench.py
 	$(BIN)/python benchmarks/step_bench.py
+
+# The README's picture of the flagship report (needs Debian's chromium, as the browser test).
+screenshot: docs/report-screenshot.png
+docs/report-screenshot.png: $(VENV)/.test-installed
+	$(BIN)/escort run --quiet --out runs/flagship
+	$(BIN)/python -c "from escort.viz.report import screenshot_report; screenshot_report('runs/flagship/report.html', 'docs/report-screenshot.png')"
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

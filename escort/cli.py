@@ -56,7 +56,7 @@ def cmd_info(args: argparse.Namespace, console: Console) -> int:
     return 0
 
 
-FLAGSHIP = "7.1-no-obstacles"
+FLAGSHIP = "7.5-moving-spheres-elbow-up"
 
 
 def shipped_scenarios() -> dict[str, Path]:
@@ -134,9 +134,51 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     if not args.quiet:
         console.print(_summary_table(result.summary))
         console.print(f"run directory: {result.run_dir}", highlight=False)
+    if scenario.spec.output.report and not args.no_report:
+        from escort.viz.report import report_url, write_report
+
+        report = write_report(result.run_dir)
+        if not args.quiet:
+            console.print(f"report: {report_url(report)}", highlight=False)
     if result.stop_reason:
         print(f"escort: stopped: {result.stop_reason}", file=sys.stderr)
         return 130 if result.stop_reason.startswith("interrupted") else 1
+    return 0
+
+
+def _run_dir(value: str) -> Path:
+    path = Path(value)
+    if not (path / "log.npz").is_file():
+        raise ScenarioError(f"{path}: not a run directory (no log.npz); see 'escort run --help'")
+    return path
+
+
+def cmd_report(args: argparse.Namespace, console: Console) -> int:
+    """Rebuild the figures and report.html of a run directory."""
+    from escort.viz.report import report_url, write_report
+
+    report = write_report(_run_dir(args.run_dir))
+    console.print(f"report: {report_url(report)}", highlight=False)
+    return 0
+
+
+def cmd_open(args: argparse.Namespace, console: Console) -> int:
+    """Open a run's report in the desktop's browser (or print its file:// link)."""
+    import webbrowser
+
+    from escort.viz.report import report_url, write_report
+
+    run_dir = _run_dir(args.run_dir)
+    report = run_dir / "report.html"
+    if not report.is_file():
+        report = write_report(run_dir)
+    url = report_url(report)
+    opened = False
+    try:
+        opened = webbrowser.open(url)
+    except webbrowser.Error:
+        opened = False
+    console.print(f"{'opened' if opened else 'open this in a browser'}: {url}", highlight=False)
     return 0
 
 
@@ -175,6 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     lst = sub.add_parser("list", help="list the shipped scenarios", description=cmd_list.__doc__)
     lst.set_defaults(handler=cmd_list)
+
+    rep = sub.add_parser("report", help="rebuild a run's report", description=cmd_report.__doc__)
+    rep.add_argument("run_dir", help="a run directory (holding log.npz)")
+    rep.set_defaults(handler=cmd_report)
+
+    opn = sub.add_parser("open", help="open a run's report", description=cmd_open.__doc__)
+    opn.add_argument("run_dir", help="a run directory (holding log.npz)")
+    opn.set_defaults(handler=cmd_open)
     return parser
 
 

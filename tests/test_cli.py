@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,16 +16,19 @@ SCENARIO_71 = SCENARIO_ROOT / "thesis" / "7.1-no-obstacles.toml"
 
 
 def escort(*args, cwd=None):
+    # BROWSER=true: 'escort open' must not start a real browser in the tests
+    env = {**os.environ, "BROWSER": "true"}
     return subprocess.run(
         [sys.executable, "-m", "escort.cli", *map(str, args)],
         capture_output=True,
         text=True,
         cwd=cwd,
         timeout=300,
+        env=env,
     )
 
 
-@pytest.mark.parametrize("command", [[], ["info"], ["run"], ["list"]])
+@pytest.mark.parametrize("command", [[], ["info"], ["run"], ["list"], ["report"], ["open"]])
 def test_help_on_every_command(command):
     result = escort(*command, "--help")
     assert result.returncode == 0
@@ -87,7 +91,28 @@ def test_list_and_info():
 
 
 def test_run_help_mentions_the_flagship():
-    assert "7.1-no-obstacles" in escort("run", "--help").stdout.replace("\n", " ")
+    assert "7.5-moving-spheres-elbow-up" in escort("run", "--help").stdout.replace("\n", " ")
+
+
+def test_run_writes_a_report_and_report_rebuilds_it(tmp_path):
+    out = tmp_path / "with-report"
+    result = escort("run", SCENARIO_71, "--duration", "0.3", "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert (out / "report.html").is_file()
+    assert "file://" in result.stdout
+    (out / "report.html").unlink()
+    rebuilt = escort("report", out)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    assert (out / "report.html").is_file()
+    opened = escort("open", out)
+    assert opened.returncode == 0
+    assert "file://" in opened.stdout
+
+
+def test_report_of_a_non_run_directory_exits_2(tmp_path):
+    result = escort("report", tmp_path)
+    assert result.returncode == 2
+    assert "not a run directory" in result.stderr
 
 
 def test_cli_module_is_the_console_script():

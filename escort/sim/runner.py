@@ -481,10 +481,9 @@ class RunStats:
                 cols = list(range(M))
                 if world.Kl and rows.shape[1] > M:
                     cols += [M + k for k in range(world.Kl)]
-                est = g.distance[:, : len(cols)]
-                exact = rows[:, cols]
-                active = g.active[:, : len(cols)] & np.isfinite(exact)
-                self.estimator_errors.append(np.abs(est - exact)[active])
+                active = g.active[:, : len(cols)] & np.isfinite(rows[:, cols])
+                est = g.distance[:, : len(cols)][active]
+                self.estimator_errors.append(np.abs(est - rows[:, cols][active]))
 
 
 def simulate(
@@ -707,6 +706,9 @@ def scene_description(sim: Simulation) -> dict:
         ],
         "leader_links_are_obstacles": bool(sim.avoidance_spec and sim.avoidance_spec.leader_links),
         "whole_robot": bool(sim.avoidance_spec and sim.avoidance_spec.whole_robot),
+        "ee_radius": None
+        if sim.world is None or sim.world.whole_robot
+        else float(sim.world.ee_radius),
         "rho0": sim.avoidance_spec.rho0 if sim.avoidance_spec is not None else None,
     }
 

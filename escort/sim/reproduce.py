@@ -1,0 +1,374 @@
+"""What the thesis claims, measured: run its scenarios and check each claim.
+
+``python -m escort.sim.reproduce [--out runs/reproduce] [--doc docs/reproduction.md]``
+(``make reproduce``) runs every thesis scenario at full length, evaluates each claim of
+chapters 5-7 on the runs' logs and summaries, prints a table and writes it, with the
+numbers, to the markdown file. ``tests/sim/test_thesis_claims.py`` evaluates the same
+claims (the same functions) on the same scenarios.
+
+Every claim is judged on the *exact* clearance (coal) and on logged quantities, never on
+the estimator the controller used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from escort.control.repulsion import DistanceField, TimeToCollisionField, distance_equilibrium
+from escort.sim.runner import Result, run
+from escort.sim.scenario import SCENARIO_ROOT, load_scenario
+
+THESIS = SCENARIO_ROOT / "thesis"
+
+
+@dataclass
+class Finding:
+    """One claim's verdict: what was measured and whether the claim holds."""
+
+    section: str
+    claim: str
+    measured: str
+    holds: bool
+
+
+def load_and_run(name: str, out: Path | None, **overrides) -> Result:
+    scenario = load_scenario(THESIS / f"{name}.toml")
+    return run(scenario, out_dir=False if out is None else out / name, quiet=True, **overrides)
+
+
+def no_collision(result: Result) -> Finding:
+    s = result.summary
+    return Finding(
+        result.scenario.name,
+        "no collision (exact clearance > 0 at every step)",
+        f"min clearance {s['min_clearance_m'] * 1e3:.1f} mm, "
+        f"{s['collision_steps']} collision steps",
+        s["collision_steps"] == 0 and not s["interrupted"],
+    )
+
+
+# ---- per-section claims ----------------------------------------------------------------
+
+
+def claim_71(r: Result) -> list[Finding]:
+    s = r.summary
+    det = np.abs(r.log["det_j"])
+    q5 = np.rad2deg(np.abs(r.log["follower_q"][:, 4])).min()
+    return [
+        Finding(
+            "7.1",
+            "without obstacles the follower converges: final position error < 1 mm, "
+            "orientation error < 1 mrad",
+            f"{s['final_position_error_m'] * 1e3:.4f} mm, "
+            f"{s['final_orientation_error_rad'] * 1e3:.4f} mrad",
+            s["final_position_error_m"] < 1e-3 and s["final_orientation_error_rad"] < 1e-3,
+        ),
+        Finding(
+            "7.1",
+            "the trajectory passes near singular configurations, visible in det J",
+            f"the wrist comes within {q5:.1f} deg of q5 = 0; min |det J| = {det.min():.4f} "
+            f"= {det.min() / np.median(det):.2f} x median",
+            q5 < 10.0 and det.min() < 0.3 * np.median(det),
+        ),
+    ]
+
+
+def claim_72(r: Result) -> list[Finding]:
+    s = r.summary
+    return [
+        no_collision(r),
+        Finding(
+            r.scenario.name,
+            "while the reference is inside a wall, the error projected on the wall's tangent "
+            "plane goes to zero (final < 5 mm)",
+            f"final projected error {s['final_projected_position_error_m'] * 1e3:.3f} mm "
+            f"(final error {s['final_position_error_m'] * 1e3:.0f} mm)",
+            s["final_projected_position_error_m"] < 5e-3,
+        ),
+    ]
+
+
+def reversals(x: np.ndarray, threshold: float) -> int:
+    """Direction changes of a signal that move it by more than ``threshold`` (hysteresis),
+    so micro-chatter of the discrete loop does not count as oscillation."""
+    count, direction, extreme = 0, 0, x[0] if len(x) else 0.0
+    for value in x:
+        if direction >= 0 and value > extreme:
+            extreme = value
+            direction = 1 if direction == 0 and value > x[0] + threshold else direction
+        elif direction <= 0 and value < extreme:
+            extreme = value
+            direction = -1 if direction == 0 and value < x[0] - threshold else direction
+        if direction == 1 and value < extreme - threshold:
+            count, direction, extreme = count + 1, -1, value
+        elif direction == -1 and value > extreme + threshold:
+            count, direction, extreme = count + 1, 1, value
+    return count
+
+
+def oscillation(r: Result, threshold: float = 1e-3) -> dict:
+    """Near-contact behaviour of the tool: reversals of its clearance by more than 1 mm per
+    second of contact, the clearance's spread in contact, and the control effort."""
+    log = r.log
+    t = log["t"]
+    rho0 = r.scene["rho0"]
+    est = np.where(np.isfinite(log["estimated_distance"]), log["estimated_distance"], np.inf)
+    c = est[:, 0].min(axis=1)  # the tool's clearance to the nearest obstacle [m]
+    contact = c < rho0
+    contact_s = float(np.count_nonzero(contact) * (t[1] - t[0])) if len(t) > 1 else 0.0
+    flips = 0
+    # count within each contiguous stretch of contact
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], contact.astype(int), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        flips += reversals(c[start:stop], threshold)
+    return {
+        "reversals_per_s": flips / contact_s if contact_s > 0 else 0.0,
+        "clearance_std_m": float(np.std(c[contact])) if contact.any() else 0.0,
+        "closest_m": float(c.min()),
+        "rms_torque_nm": float(np.sqrt(np.mean(log["follower_tau"] ** 2))),
+        "max_repulsion": r.summary["max_repulsive_force"],
+    }
+
+
+def claim_72_compare(distance: Result, ttc: Result) -> list[Finding]:
+    a, b = oscillation(distance), oscillation(ttc)
+    less_oscillatory = b["reversals_per_s"] < a["reversals_per_s"]
+    more_effort = b["max_repulsion"] > a["max_repulsion"]
+    return [
+        Finding(
+            "7.2",
+            "the TTC field is less oscillatory near contact than the distance field ...",
+            f"clearance reversals > 1 mm per second in contact: distance "
+            f"{a['reversals_per_s']:.2f}, TTC {b['reversals_per_s']:.2f}; clearance std "
+            f"in contact {a['clearance_std_m'] * 1e3:.1f} vs {b['clearance_std_m'] * 1e3:.1f} mm; "
+            f"closest approach {a['closest_m'] * 1e3:.1f} vs {b['closest_m'] * 1e3:.1f} mm",
+            less_oscillatory,
+        ),
+        Finding(
+            "7.2",
+            "... but with a larger control gain",
+            f"peak repulsion {a['max_repulsion']:.0f} vs {b['max_repulsion']:.0f} m/s^2; "
+            f"RMS torque {a['rms_torque_nm']:.0f} vs {b['rms_torque_nm']:.0f} N m",
+            more_effort,
+        ),
+    ]
+
+
+def recovery_time(r: Result, ball: int = 0, tolerance: float = 0.01) -> tuple[float, float]:
+    """(time the ball passed the tool [s], time after that until |e| stays < tolerance [s])."""
+    log = r.log
+    t = log["t"]
+    ball_z = log["obstacle_position"][:, ball, 2]
+    tool_z = log["follower_position"][:, 2]
+    radius = float(r.scene["obstacles"][ball]["shape"]["radius"])
+    gap = radius + (r.scene.get("ee_radius") or 0.0) + r.scene["rho0"]
+    passed = np.flatnonzero(ball_z < tool_z - gap)
+    if not len(passed):
+        return math.nan, math.nan
+    t_pass = t[passed[0]]
+    e = np.linalg.norm(log["position_error"], axis=1)
+    bad = np.flatnonzero((t >= t_pass) & (e >= tolerance))
+    t_ok = (
+        t[bad[-1] + 1]
+        if len(bad) and bad[-1] + 1 < len(t)
+        else (t_pass if not len(bad) else math.inf)
+    )
+    return float(t_pass), float(t_ok - t_pass)
+
+
+def claim_73(r: Result) -> list[Finding]:
+    t_pass, delay = recovery_time(r)
+    return [
+        no_collision(r),
+        Finding(
+            "7.3",
+            "the follower gets around the ball and recovers: |e| < 1 cm within 1.5 s after "
+            "the ball has passed",
+            f"ball passed at t = {t_pass:.2f} s; |e| < 1 cm from {delay:.2f} s later on",
+            delay <= 1.5,
+        ),
+    ]
+
+
+def claim_74(r: Result) -> list[Finding]:
+    names = r.scene["robots"]["follower"]["capsule_names"]
+    floor = [o["name"] for o in r.scene["obstacles"]].index("floor")
+    joint3 = [names.index("upper_arm"), names.index("forearm")]
+    c = r.log["clearance"][:, joint3, floor].min()
+    return [
+        no_collision(r),
+        Finding(
+            "7.4",
+            "joint 3 stays off the floor (whole-robot avoidance)",
+            f"closest approach of the upper arm and forearm to the floor {c * 1e3:.1f} mm",
+            c > 0.0,
+        ),
+    ]
+
+
+def claim_75(up: Result, down: Result) -> list[Finding]:
+    a, b = up.summary["rms_position_error_m"], down.summary["rms_position_error_m"]
+    return [
+        no_collision(up),
+        no_collision(down),
+        Finding(
+            "7.5",
+            "elbow-down tracks markedly worse than elbow-up (ratio of RMS position errors)",
+            f"RMS error elbow-up {a * 1e3:.0f} mm, elbow-down {b * 1e3:.0f} mm: ratio {b / a:.2f}",
+            b / a > 1.5,
+        ),
+    ]
+
+
+def claim_59(task: Result, joint: Result, projected: Result) -> list[Finding]:
+    a = task.summary["final_projected_position_error_m"]
+    b = joint.summary["final_projected_position_error_m"]
+    c = projected.summary["final_projected_position_error_m"]
+    return [
+        no_collision(task),
+        Finding(
+            "5.9",
+            "task space: the steady state has zero projected error (< 1 mm)",
+            f"{a * 1e3:.2e} mm",
+            a < 1e-3,
+        ),
+        Finding(
+            "5.9",
+            "joint space: it does not (with or without the projected reference of 5.23)",
+            f"{b * 1e3:.0f} mm; with the projected reference {c * 1e3:.0f} mm",
+            b > 1e-2 and c > 1e-2,
+        ),
+    ]
+
+
+def simulate_1d(field, kp: float, kd: float, gap: float, dt=1e-4, T=8.0, x0=-0.5):
+    """The scalar system of 6.6.2 (wall at x = 0, obstacle x > 0, reference at x = gap)."""
+    n = int(T / dt)
+    x, v = x0, 0.0
+    xs, vs = np.empty(n), np.empty(n)
+    for i in range(n):
+        F = float(field(np.array(-x), np.array(-v)))
+        v += dt * (-kp * (x - gap) - kd * v - F)
+        x += dt * v
+        xs[i], vs[i] = x, v
+    return np.arange(1, n + 1) * dt, xs, vs
+
+
+def claim_662() -> list[Finding]:
+    kp, kd, gap = 10.0, 8.0, 0.2
+    dist = DistanceField(eta=0.002, rho0=0.3)
+    _, x, _ = simulate_1d(dist, kp, kd, gap)
+    root = distance_equilibrium(dist, kp, gap)
+    ttc = TimeToCollisionField(eta=0.05, t0=0.5)
+    _, xt, vt = simulate_1d(ttc, kp, kd, gap)
+    return [
+        Finding(
+            "6.6.2",
+            "the distance field's equilibrium is the root of (6.61) (to 1e-4 m)",
+            f"settles {(-x[-1]) * 1e3:.3f} mm from the wall; root {root * 1e3:.3f} mm",
+            abs(-x[-1] - root) < 1e-4,
+        ),
+        Finding(
+            "6.6.2",
+            "the TTC field approaches the wall with d_dot -> 0, never crossing",
+            f"after 8 s: {(-xt[-1]) * 1e3:.3f} mm from the wall at {abs(vt[-1]) * 1e3:.3f} mm/s; "
+            f"crossed: {bool(np.any(xt >= 0))}",
+            bool(np.all(xt < 0)) and -xt[-1] < 0.01 and abs(vt[-1]) < 1e-3,
+        ),
+    ]
+
+
+def claim_67(with_gamma: Result, without: Result) -> list[Finding]:
+    a = with_gamma.summary["rms_projected_position_error_m"]
+    b = without.summary["rms_projected_position_error_m"]
+    return [
+        no_collision(with_gamma),
+        Finding(
+            "6.7",
+            "near a swinging, rotating box the feed-forward gamma keeps the error tangent to "
+            "it small (RMS projected error, with and without gamma)",
+            f"{a * 1e3:.2f} mm with gamma, {b * 1e3:.2f} mm without",
+            a < b,
+        ),
+    ]
+
+
+def reproduce(out: Path | None, progress: Callable[[str], None] = print) -> list[Finding]:
+    """Run every thesis scenario at full length and evaluate every claim."""
+    findings: list[Finding] = []
+
+    def go(name, **kw):
+        progress(f"running {name} ...")
+        return load_and_run(name, out, **kw)
+
+    findings += claim_71(go("7.1-no-obstacles"))
+    distance, ttc = go("7.2-room-distance"), go("7.2-room-ttc")
+    findings += claim_72(distance) + claim_72(ttc) + claim_72_compare(distance, ttc)
+    findings += claim_73(go("7.3-moving-ball"))
+    findings += claim_74(go("7.4-room-full-robot"))
+    findings += claim_75(go("7.5-moving-spheres-elbow-up"), go("7.5-moving-spheres-elbow-down"))
+    projected = load_scenario(THESIS / "5.9-elbow-wall-joint-space.toml")
+    projected_text = projected.source.text.replace(
+        "projected_reference = false", "projected_reference = true"
+    )
+    progress("running 5.9-elbow-wall-joint-space (projected reference) ...")
+    proj = run(load_scenario(projected.path, text=projected_text), out_dir=False, quiet=True)
+    findings += claim_59(go("5.9-elbow-wall-task-space"), go("5.9-elbow-wall-joint-space"), proj)
+    findings += claim_662()
+    if (THESIS / "6.7-elbow-hanging-box.toml").exists():
+        gamma_on = go("6.7-elbow-hanging-box")
+        off = load_scenario(THESIS / "6.7-elbow-hanging-box.toml")
+        text = off.source.text.replace("gamma = true", "gamma = false")
+        progress("running 6.7-elbow-hanging-box (no gamma) ...")
+        findings += claim_67(gamma_on, run(load_scenario(off.path, text=text), out_dir=False))
+    return findings
+
+
+def markdown(findings: list[Finding], seconds: float) -> str:
+    lines = [
+        "# Reproduction: what the thesis claims, measured",
+        "",
+        "Generated by `make reproduce` (`python -m escort.sim.reproduce`), which runs every",
+        "scenario of `scenarios/thesis/` at full length and judges each claim on the exact",
+        "(coal) clearance and the logged errors. `tests/sim/test_thesis_claims.py` checks the",
+        "same claims with the same code.",
+        "",
+        f"Machine: {platform.machine()}, Python {platform.python_version()}; "
+        f"{seconds:.0f} s for all runs.",
+        "",
+        "| section | claim | measured | holds |",
+        "| --- | --- | --- | --- |",
+    ]
+    for f in findings:
+        lines.append(
+            f"| {f.section} | {f.claim} | {f.measured} | {'yes' if f.holds else '**no**'} |"
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="keep the run directories here")
+    parser.add_argument("--doc", type=Path, default=None, help="write the markdown table here")
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    findings = reproduce(args.out)
+    seconds = time.perf_counter() - start
+    text = markdown(findings, seconds)
+    print(text)
+    if args.doc is not None:
+        args.doc.write_text(text)
+    return 0 if all(f.holds for f in findings) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,81 @@
+"""The thesis's claims (chapters 5-7) on its scenarios, judged by the exact clearance.
+
+The same claim functions as ``make reproduce`` (escort.sim.reproduce), on the same
+scenarios; where a claim does not need the whole run, the run is shortened (the reproduction
+runs everything at full length and writes docs/reproduction.md).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from escort.sim import reproduce as rp
+from escort.sim.runner import run
+from escort.sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+_CACHE: dict = {}
+
+
+def result(name: str, duration: float | None = None, text_edit=None):
+    key = (name, duration, text_edit)
+    if key not in _CACHE:
+        scenario = load_scenario(rp.THESIS / f"{name}.toml")
+        if text_edit is not None:
+            scenario = load_scenario(scenario.path, text=scenario.source.text.replace(*text_edit))
+        _CACHE[key] = run(scenario, out_dir=False, duration=duration)
+    return _CACHE[key]
+
+
+def assert_all(findings):
+    failed = [f"{f.section}: {f.claim} -- measured {f.measured}" for f in findings if not f.holds]
+    assert not failed, "\n".join(failed)
+
+
+def test_71_converges_through_singular_passages():
+    assert_all(rp.claim_71(result("7.1-no-obstacles", duration=12.0)))
+
+
+@pytest.mark.parametrize("name", ["7.2-room-distance", "7.2-room-ttc"])
+def test_72_projected_error_vanishes_against_the_walls(name):
+    assert_all(rp.claim_72(result(name)))
+
+
+def test_72_fields_compared_give_numbers():
+    findings = rp.claim_72_compare(result("7.2-room-distance"), result("7.2-room-ttc"))
+    # the thesis's larger control effort of the TTC field is measured and holds; its "less
+    # oscillatory" is reported either way (docs/reproduction.md)
+    assert findings[1].holds, findings[1].measured
+    assert "reversals" in findings[0].measured
+
+
+def test_73_gets_around_the_ball_and_recovers():
+    assert_all(rp.claim_73(result("7.3-moving-ball")))
+
+
+def test_74_joint_3_stays_off_the_floor():
+    assert_all(rp.claim_74(result("7.4-room-full-robot", duration=8.0)))
+
+
+def test_75_elbow_down_tracks_worse_and_nothing_collides():
+    # the whole 20 s: the elbow-down start falls behind over the run (at 10 s the ratio of
+    # RMS errors is still about 1.2)
+    up = result("7.5-moving-spheres-elbow-up")
+    down = result("7.5-moving-spheres-elbow-down")
+    assert_all(rp.claim_75(up, down))
+
+
+def test_59_task_space_reaches_zero_projected_error_joint_space_does_not():
+    edit = ("projected_reference = false", "projected_reference = true")
+    assert_all(
+        rp.claim_59(
+            result("5.9-elbow-wall-task-space"),
+            result("5.9-elbow-wall-joint-space"),
+            result("5.9-elbow-wall-joint-space", text_edit=edit),
+        )
+    )
+
+
+def test_662_field_responses():
+    assert_all(rp.claim_662())
