@@ -48,12 +48,15 @@ from escort.geometry.rfunctions import r_combine
 
 __all__ = [
     "Measure",
+    "Projection",
+    "at_segment",
     "default_start",
     "far_side",
     "inside_depth",
     "measure",
     "newton_slide",
     "newton_step",
+    "project",
     "segment_point",
     "sliding_step",
     "top_normal",
@@ -129,11 +132,18 @@ def normal(pieces):
     return np.where(ok[..., None], g / np.sqrt(np.where(ok, gg, 1.0))[..., None], _EX)
 
 
-def _working_set(b, G):
-    gn2 = dot(G, G)
+def _max_last(x):
+    """max over the (short) last axis; two columns without the reduction machinery."""
+    if x.shape[-1] == 2:
+        return np.maximum(x[..., 0], x[..., 1])
+    return np.max(x, axis=-1)
+
+
+def _working_set(b, G, gn2=None):
+    gn2 = dot(G, G) if gn2 is None else gn2
     okp = gn2 > TINY_GRADIENT**2
     sd = np.where(okp, b / np.sqrt(np.where(okp, gn2, 1.0)), -np.inf)
-    top = sd >= np.max(sd, axis=-1, keepdims=True)
+    top = sd >= _max_last(sd)[..., None]
     return okp & ((sd >= -ACTIVE_TOL) | top), okp & top
 
 
@@ -141,6 +151,32 @@ def _gram(Gw, W):
     n = W.shape[-1]
     eye = np.eye(n)
     return Gw @ np.swapaxes(Gw, -1, -2) + eye * (~W)[..., None, :] + 1e-14 * eye
+
+
+def _gram_solve(Gw, W, rhs):
+    """(Gw Gw^T + diag(not W) + eps I)^-1 rhs for rhs (..., n, k); closed form for two pieces
+    (a cylinder: side and caps), LAPACK otherwise."""
+    if W.shape[-1] != 2:
+        return np.linalg.solve(_gram(Gw, W), rhs)
+    g0, g1 = Gw[..., 0, :], Gw[..., 1, :]
+    a = (dot(g0, g0) + (~W[..., 0] + 1e-14))[..., None]
+    d = (dot(g1, g1) + (~W[..., 1] + 1e-14))[..., None]
+    b = dot(g0, g1)[..., None]
+    inv_det = 1.0 / (a * d - b * b)
+    r0, r1 = rhs[..., 0, :], rhs[..., 1, :]
+    out = np.empty(rhs.shape)
+    out[..., 0, :] = (d * r0 - b * r1) * inv_det
+    out[..., 1, :] = (a * r1 - b * r0) * inv_det
+    return out
+
+
+class Projection(NamedTuple):
+    """psi projected onto the boundary, with what the slide reuses."""
+
+    psi_p: np.ndarray  # (..., 3) psi after the (capped) Newton projection
+    n: np.ndarray  # (..., 3) unit outward normal at psi (zero where grad Z vanishes)
+    off: np.ndarray  # (...,) first-order signed distance of psi from the boundary [m]
+    aux: tuple
 
 
 class Measure(NamedTuple):
@@ -152,41 +188,78 @@ class Measure(NamedTuple):
     P: np.ndarray  # (..., 3) the segment point p(psi_p)
     F: np.ndarray  # (..., 3) P - psi_p (4.13)
     n: np.ndarray  # (..., 3) unit outward normal at psi (zero where grad Z vanishes)
-    off: np.ndarray  # (...,) first-order distance of psi from the boundary [m]
+    off: np.ndarray  # (...,) first-order signed distance of psi from the boundary [m]
     aux: tuple
 
 
-def measure(psi, pieces, A, U, inv_uu, cap, project: bool = True) -> Measure:
-    """The K1 half of a step: Newton projection of psi onto the (active pieces') boundary,
-    then the closest segment point (4.12) and the distance vector F (4.13)."""
-    b, G, _ = pieces
+def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
+    """The K1 half of a step: Newton projection of psi onto the (active pieces') boundary.
+    It does not depend on the segment, so the projection of a step serves the next too.
+
+    A smooth piece is projected onto its first-order offset at signed distance ``level`` [m]
+    (a tiny positive number): the offset of a convex shape is smooth even where the shape
+    has an edge (a cylinder's rim), so the slide never sits on a kink of grad beta. The
+    caller takes ``level`` back along the distance vector when it reports the point.
+    """
+    b, G, H = pieces
     if b.shape[-1] == 1:
         g = G[..., 0, :]
         gg = _dot(g, g)
-        ok = gg > TINY_GRADIENT**2
-        inv_gg = np.where(ok, 1.0 / np.where(ok, gg, 1.0), 0.0)
-        n = g * np.sqrt(inv_gg)[..., None]
-        off = np.abs(b[..., 0]) * np.sqrt(inv_gg)
+        # Where grad Z vanishes (g == 0 exactly) n = 0 and the projection does nothing.
+        inv_gn = 1.0 / np.sqrt(np.maximum(gg, TINY_GRADIENT**2))
+        n = g * inv_gn[..., None]
+        off = b[..., 0] * inv_gn  # first-order signed distance to the boundary
         if project:
-            bn = b[..., 0] * inv_gg
-            k = np.minimum(1.0, cap / (np.abs(bn) * np.sqrt(gg) + 1e-300))
-            psi = psi - (k * bn)[..., None] * g
-        aux = (g, inv_gg)
+            step = off - level
+            psi = psi - (np.minimum(1.0, cap / (np.abs(step) + 1e-300)) * step)[..., None] * n
+        aux = (g, inv_gn)
     else:
-        W, top = _working_set(b, G)
-        Gw = G * W[..., None]
-        gram = _gram(Gw, W)
         gn2 = dot(G, G)
-        okp = gn2 > TINY_GRADIENT**2
-        sd = np.where(okp & W, np.abs(b) / np.sqrt(np.where(okp, gn2, 1.0)), 0.0)
-        off = np.max(sd, axis=-1)
+        W, top = _working_set(b, G, gn2)
+        if (np.sum(W, axis=-1) == 1).all():
+            # One active piece everywhere (a face, a cylinder's side or cap): the smooth step
+            # on that piece; the slide's ratio test still watches the others.
+            if b.shape[-1] == 2:
+                g = np.where(W[..., 0, None], G[..., 0, :], G[..., 1, :])
+                b1 = np.where(W[..., 0], b[..., 0], b[..., 1])
+                H1 = (
+                    None
+                    if H is None
+                    else np.where(W[..., 0, None, None], H[..., 0, :, :], H[..., 1, :, :])
+                )
+            else:
+                g = np.sum(G * W[..., None], axis=-2)
+                b1 = np.sum(b * W, axis=-1)
+                H1 = None if H is None else np.sum(H * W[..., None, None], axis=-3)
+            inv_gn = 1.0 / np.sqrt(np.maximum(dot(g, g), TINY_GRADIENT**2))
+            n = g * inv_gn[..., None]
+            off = b1 * inv_gn
+            if project:
+                step = off - level
+                psi = psi - (np.minimum(1.0, cap / (np.abs(step) + 1e-300)) * step)[..., None] * n
+            return Projection(psi, n, off, ("one", g, inv_gn, H1, W))
+        Gw = G * W[..., None]
+        inv_gn = 1.0 / np.sqrt(np.maximum(gn2, TINY_GRADIENT**2))
+        off = _max_last(np.where(W, b * inv_gn, -np.inf))
         if project:
-            y = np.linalg.solve(gram, (b * W)[..., None])[..., 0]
-            psi = psi + _capped(-np.einsum("...i,...ij->...j", y, Gw), cap)
-        n = normal(pieces)
-        aux = (W, top, Gw, gram)
-    s_raw, s, P = segment_point(psi, A, U, inv_uu)
-    return Measure(psi, s_raw, s, P, P - psi, n, off, aux)
+            y = _gram_solve(Gw, W, (b * W)[..., None])[..., 0]
+            psi = psi - _capped(np.sum(y[..., None] * Gw, axis=-2), cap)
+        # The normal: the mean of the active pieces' unit normals (an edge's bisector).
+        nsum = np.sum(Gw * inv_gn[..., None], axis=-2)
+        n = nsum / np.sqrt(np.maximum(dot(nsum, nsum), 1e-300))[..., None]
+        aux = (W, top, Gw)
+    return Projection(psi, n, off, aux)
+
+
+def at_segment(pr: Projection, A, U, inv_uu) -> Measure:
+    """The segment point (4.12) of a projected psi and the distance vector F (4.13)."""
+    s_raw, s, P = segment_point(pr.psi_p, A, U, inv_uu)
+    return Measure(pr.psi_p, s_raw, s, P, P - pr.psi_p, pr.n, pr.off, pr.aux)
+
+
+def measure(psi, pieces, A, U, inv_uu, cap, project_: bool = True, level=0.0) -> Measure:
+    """:func:`project` then :func:`at_segment`."""
+    return at_segment(project(psi, pieces, cap, project_, level), A, U, inv_uu)
 
 
 def _solve(Hs, rhs):
@@ -204,27 +277,20 @@ def newton_slide(m: Measure, pieces, psi, U, inv_uu, cap, mu=1e-9, convex=True):
     w = ((m.s_raw > 0.0) & (m.s_raw < 1.0)) * inv_uu
     M = (1.0 + mu) * _I3 - U[..., :, None] * (U * w[..., None])[..., None, :]
     if b.shape[-1] == 1:
-        g, inv_gg = m.aux
-        lam = _dot(g, F) * inv_gg
-        SF = F - lam[..., None] * g
-        if H is not None:
-            M = M + np.abs(lam)[..., None, None] * H[..., 0, :, :]
-        # t = argmin over the tangent plane: M t = SF - nu n with n . t = 0 (Schur complement).
-        n = m.n
-        X = _solve(M, np.stack([SF, n], axis=-1))
-        x, y = X[..., 0], X[..., 1]
-        t = x - (_dot(n, x) / (_dot(n, y) + 1e-300))[..., None] * y
-        if not convex:
-            t = np.where((_dot(t, SF) > 0.0)[..., None], t, SF)
-        return _capped(t, cap)
-    W, top, Gw, gram = m.aux
+        return _slide_one(m, m.aux[1], H[..., 0, :, :] if H is not None else None, M, cap, convex)
+    if isinstance(m.aux[0], str):  # one active piece
+        _, _, inv_gn, H1, W = m.aux
+        t = _slide_one(m, inv_gn, H1, M, cap, convex)
+        b_lin = b + dot(G, (m.psi_p - psi)[..., None, :])
+        return t * _ratio(G, t, b_lin, W)[..., None]
+    W, top, Gw = m.aux
     GF = dot(Gw, F[..., None, :])
-    lam = np.linalg.solve(gram, GF[..., None])[..., 0]
+    lam = _gram_solve(Gw, W, GF[..., None])[..., 0]
     W2 = W & (lam > 0.0)
     W2 = np.where(np.any(W2, axis=-1, keepdims=True), W2, top)
     Gw2 = G * W2[..., None]
     rhs = np.concatenate([Gw2, dot(Gw2, F[..., None, :])[..., None]], axis=-1)
-    X = np.linalg.solve(_gram(Gw2, W2), rhs)
+    X = _gram_solve(Gw2, W2, rhs)
     S = _I3 - np.swapaxes(Gw2, -1, -2) @ X[..., :3]
     if H is not None:
         lam2 = np.maximum(X[..., 3], 0.0) * W2
@@ -238,16 +304,34 @@ def newton_slide(m: Measure, pieces, psi, U, inv_uu, cap, mu=1e-9, convex=True):
     # the projected gradient instead, which leaves that piece inwards.
     b_lin = b + dot(G, (m.psi_p - psi)[..., None, :])
     alpha_n = _ratio(G, t, b_lin, W2)
+    use_n = alpha_n >= 0.1
+    if use_n.all():
+        return t * alpha_n[..., None]
     t_g = _capped(SF, cap)
     alpha_g = _ratio(G, t_g, b_lin, W2)
-    use_n = alpha_n >= 0.1
     return np.where(use_n[..., None], t * alpha_n[..., None], t_g * alpha_g[..., None])
 
 
-def newton_step(psi, pieces, A, U, inv_uu, cap, mu=1e-9, convex=True):
+def _slide_one(m: Measure, inv_gn, H, M, cap, convex):
+    """The Riemannian Newton slide on one smooth piece (1 / |grad|, Hessian H or None)."""
+    F, n = m.F, m.n
+    Fn = _dot(n, F)
+    SF = F - Fn[..., None] * n
+    if H is not None:
+        M = M + np.abs(Fn * inv_gn)[..., None, None] * H
+    # t = argmin over the tangent plane: M t = SF - nu n with n . t = 0 (Schur complement).
+    X = _solve(M, np.stack([SF, n], axis=-1))
+    x, y = X[..., 0], X[..., 1]
+    t = x - (_dot(n, x) / (_dot(n, y) + 1e-300))[..., None] * y
+    if not convex:
+        t = np.where((_dot(t, SF) > 0.0)[..., None], t, SF)
+    return _capped(t, cap)
+
+
+def newton_step(psi, pieces, A, U, inv_uu, cap, mu=1e-9, convex=True, level=0.0):
     """One full ``"newton"`` iteration (projection, then slide): returns the new psi."""
     cap = np.asarray(cap)
-    m = measure(psi, pieces, A, U, inv_uu, cap)
+    m = measure(psi, pieces, A, U, inv_uu, cap, level=level)
     return m.psi_p + newton_slide(m, pieces, psi, U, inv_uu, cap, mu, convex)
 
 
@@ -256,7 +340,7 @@ def _ratio(G, t, b_lin, W2):
     Gt = dot(G, t[..., None, :])
     block = (Gt > 0.0) & ~W2 & (b_lin < ACTIVE_TOL)
     ratio = np.maximum(-b_lin, 0.0) / np.where(block, Gt, 1.0)
-    return np.minimum(np.min(np.where(block, ratio, 1.0), axis=-1), 1.0)
+    return np.minimum(-_max_last(-np.where(block, ratio, 1.0)), 1.0)
 
 
 def sliding_step(psi, pieces, A, U, inv_uu, h, k1, k2):
@@ -282,8 +366,7 @@ def far_side(pieces, F, settle):
     if b.shape[-1] == 1:
         g = G[..., 0, :]
         gn = np.sqrt(_dot(g, g))
-        on = np.abs(b[..., 0]) <= settle * gn
-        return on & (_dot(g, F) < -0.5 * gn * fn)
+        return (np.abs(b[..., 0]) <= settle * gn) & (_dot(g, F) < -0.5 * gn * fn)
     W, _ = _working_set(b, G)
     gn = np.sqrt(dot(G, G))
     on = np.all((np.abs(b) <= settle[..., None] * gn) | ~W, axis=-1)
@@ -307,6 +390,11 @@ def top_normal(pieces):
 def inside_depth(pieces):
     """(inside, depth): Z < 0 and the first-order depth min_i (-beta_i / |grad beta_i|)."""
     b, G, _ = pieces
+    if b.shape[-1] == 1:
+        b0 = b[..., 0]
+        gg = _dot(G[..., 0, :], G[..., 0, :])
+        ok = gg > TINY_GRADIENT**2
+        return b0 < 0.0, np.where(ok, np.maximum(-b0, 0.0) / np.sqrt(np.where(ok, gg, 1.0)), 0.0)
     gn2 = dot(G, G)
     okp = gn2 > TINY_GRADIENT**2
     sd = np.where(okp, b / np.sqrt(np.where(okp, gn2, 1.0)), -np.inf)

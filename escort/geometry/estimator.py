@@ -273,24 +273,39 @@ class _Boxes(_Batch):
         self._write(ctx, bc.distance - ctx.r[:, None], bc.s, P, Q, N)
 
 
+def _canonical_fn(key, arrays):
+    cls = key[0]
+    return lambda z, order: cls._canonical_pieces(key, arrays, z, order)
+
+
 class _Descent(_Batch):
-    """The thesis's steepest-descent estimator over one kind of shape (warm-started)."""
+    """The thesis's steepest-descent estimator over all descent shapes (warm-started)."""
 
     def __init__(self, sl, shapes, static, params: dict):
         super().__init__(sl, shapes, static)
-        first = shapes[0]
-        if isinstance(first, Primitive) and all(
-            isinstance(s, Primitive) and s._key() == first._key() for s in shapes
-        ):
-            key = first._key()
-            cls = key[0]
-            arrays = {k: np.stack([np.asarray(s._arr[k]) for s in shapes]) for k in first._arr}
-            self.evaluate = lambda z, order: cls._canonical_pieces(key, arrays, z, order)
-            bounds = [s.canonical_bound() for s in shapes]
-        else:  # one composite (or unusual) shape: evaluated in its own frame
-            (shape,) = shapes
-            self.evaluate = shape._eval_pieces
-            bounds = [shape.bounding_sphere()]
+        # Kinds: runs of primitives sharing a canonical evaluation, or single composites.
+        kinds, bounds, start = [], [], 0
+        while start < len(shapes):
+            first = shapes[start]
+            stop = start + 1
+            if isinstance(first, Primitive):
+                key = first._key()
+                while (stop < len(shapes) and isinstance(shapes[stop], Primitive)
+                       and shapes[stop]._key() == key):  # fmt: skip
+                    stop += 1
+                run = shapes[start:stop]
+                arrays = {k: np.stack([np.asarray(x._arr[k]) for x in run]) for k in first._arr}
+                fn = _canonical_fn(key, arrays)
+                bounds += [x.canonical_bound() for x in run]
+            else:  # a composite: evaluated in its own frame
+                fn = first._eval_pieces
+                bounds.append(first.bounding_sphere())
+            n_pieces = fn(np.zeros((stop - start, 3)), 1)[0].shape[-1]
+            kinds.append((slice(start, stop), fn, n_pieces))
+            start = stop
+        self.kinds = kinds
+        self.n_pieces = max(k[2] for k in kinds)
+        self.evaluate = kinds[0][1] if len(kinds) == 1 else self._evaluate_kinds
         self.cb = np.array([c for c, _ in bounds])  # (Mg, 3)
         rb = np.array([r for _, r in bounds])
         self.mask = np.array([[1.0, 1.0, 0.0] if s.dim == 2 else [1.0, 1.0, 1.0] for s in shapes])
@@ -300,6 +315,7 @@ class _Descent(_Batch):
         self.rb = np.where(finite, rb, 0.0)
         self.bounded = finite
         self.cap = params["step_cap"] * self.size
+        self.level = 1e-8 * self.size  # the offset the slide runs on (descent.measure)
         self.p = params
         self.order = 2 if params["step"] == "newton" else 1
         self.convex = all(s.convex for s in shapes)
@@ -311,6 +327,32 @@ class _Descent(_Batch):
         self.fresh = None
         self._buf = None
         self._near_prev = False
+        self._kind_bufs = {}
+
+    def _evaluate_kinds(self, z, order):
+        """All kinds' pieces in shared arrays (z: (..., Mg, 3)), padded with inert pieces
+        (beta = -1, zero gradient: never active). Two buffer sets alternate per shape, so the
+        pieces kept from the previous evaluation stay valid for one more."""
+        key = (z.shape, order)
+        sets = self._kind_bufs.get(key)
+        if sets is None:
+            lead, n = z.shape[:-1], self.n_pieces
+
+            def one_set():
+                H = np.zeros((*lead, n, 3, 3)) if order >= 2 else None
+                return [np.full((*lead, n), -1.0), np.zeros((*lead, n, 3)), H]
+
+            sets = [one_set(), one_set(), 0]
+            self._kind_bufs[key] = sets
+        k = sets[2] = 1 - sets[2]
+        b, G, H = sets[k]
+        for sl, fn, n in self.kinds:
+            bk, Gk, Hk = fn(z[..., sl, :], order)
+            b[..., sl, :n] = bk
+            G[..., sl, :n, :] = Gk
+            if H is not None:
+                H[..., sl, :n, :, :] = Hk
+        return b, G, H
 
     def _broad_phase(self, ctx, A, U):
         """Bounding-sphere (planar: cylinder) distance of every pair, minus the radii."""
@@ -338,7 +380,7 @@ class _Descent(_Batch):
             self.fresh = np.ones((K, len(self.shapes)), dtype=bool)
             self._delta = np.broadcast_to(self.cap, self.fresh.shape).copy()
             self._t_prev = np.zeros_like(self.psi)
-            self._t_len = np.zeros(self.fresh.shape)
+            self._t_len = np.full(self.fresh.shape, np.inf)
             self._near_prev = False
         # Broad phase, skipped while the batch was clearly near at the previous step.
         if not self._near_prev:
@@ -357,13 +399,14 @@ class _Descent(_Batch):
             self.cache = self._split(self.evaluate(self._stack(self.psi, self.psi), self.order))[0]
             self._delta = np.where(self.fresh, self.cap, self._delta)
             self._t_prev = np.where(self.fresh[..., None], 0.0, self._t_prev)
-            self._t_len = np.where(self.fresh, 0.0, self._t_len)
+            self._t_len = np.where(self.fresh, np.inf, self._t_len)
             self.fresh[:] = False
         psi, pieces, cap = self.psi, self.cache, self.cap
         newton = prm["step"] == "newton"
+        lev = self.level if self.n_pieces == 1 else 0.0
         for _ in range(prm["iterations"] - 1):
             if newton:
-                m = descent.measure(psi, pieces, A, U, inv_uu, cap)
+                m = descent.measure(psi, pieces, A, U, inv_uu, cap, level=lev)
                 psi = m.psi_p + self._slide(m, pieces, psi, U, inv_uu)
             else:
                 psi = descent.sliding_step(
@@ -371,7 +414,7 @@ class _Descent(_Batch):
                 )
             pieces = self._split(self.evaluate(self._stack(psi, psi), self.order))[0]
         # Measure (project psi, find its segment point), then slide for the next step.
-        m = descent.measure(psi, pieces, A, U, inv_uu, cap, prm["project"] or newton)
+        m = descent.measure(psi, pieces, A, U, inv_uu, cap, prm["project"] or newton, lev)
         if newton:
             psi_next = m.psi_p + self._slide(m, pieces, psi, U, inv_uu)
         else:
@@ -380,19 +423,27 @@ class _Descent(_Batch):
             )
         nxt, atP = self._split(self.evaluate(self._stack(psi_next, m.P), self.order))
         self.psi, self.cache = psi_next, nxt
-        # Report the measured points.
+        # Report the measured points (back from the offset level onto the surface).
         F, s, psi_r = m.F, m.s, m.psi_p
         dF = np.sqrt(dot(F, F))
-        inside, depth = descent.inside_depth(atP)
-        dist_axis = np.where(inside, -depth, dF)
-        N = np.where((dF > 1e-12)[..., None], F / (dF + 1e-300)[..., None], m.n)
+        if newton and self.n_pieces == 1:  # along F: exact for a signed-distance offset
+            u_F = F / (dF + 1e-300)[..., None]
+            psi_r = psi_r - self.level[..., None] * u_F
+            F = F + self.level[..., None] * u_F
+            dF = dF + self.level
+        inside = atP[0].max(axis=-1) < 0.0 if atP[0].shape[-1] > 1 else atP[0][..., 0] < 0.0
+        N = F / (dF + 1e-300)[..., None]
+        dist_axis = dF
         touch = inside | (dF <= 1e-9)
         if touch.any():
-            N = np.where(inside[..., None], m.n, N)
+            _, depth = descent.inside_depth(atP)
+            dist_axis = np.where(inside, -depth, dF)
+            N = np.where((dF > 1e-12)[..., None] & ~inside[..., None], N, m.n)
             N = np.where((dot(N, N) > 0.5)[..., None], N, descent._EX)
             s, psi_r, N, dist_axis = self._penetration(A, U, s, psi_r, N, dist_axis, touch)
         # psi on the far side of a convex piece (an unstable equilibrium): start again.
-        self.fresh |= descent.far_side(pieces, F, 0.05 * self.cap) & ~inside
+        if (dot(m.n, F) < -0.5 * dF).any():
+            self.fresh |= descent.far_side(pieces, F, 0.05 * self.cap) & ~inside
         dist = dist_axis - ctx.r[:, None]
         self._near_prev = bool(dist.min() < ctx.rho0 - 0.05)
         Q = _matvec(R, psi_r) + p
@@ -401,15 +452,18 @@ class _Descent(_Batch):
 
     def _slide(self, m, pieces, psi, U, inv_uu):
         """The Newton slide within a per-pair trust radius. The radius halves when the last
-        step left the boundary by more than a quarter of its length (the surface curves within
-        the step: a thin ellipsoid) or reversed the step before it (an overshoot, e.g. across
-        a capsule's cylinder-to-hemisphere seam), and doubles back up to the cap when the
-        step stayed within 5 % of the surface."""
+        step left the boundary outwards by more than a quarter of its length (the surface
+        curves away within the step: a thin ellipsoid; a step that went inwards crossed an
+        edge and is the projection's business) or reversed the step before it (an overshoot,
+        e.g. across a capsule's cylinder-to-hemisphere seam), and doubles back up to the cap
+        when the step used at least half of it and stayed within 5 % of the surface."""
         tl = self._t_len
-        moved = tl > 1e-12
-        grow = ~moved | (m.off < 0.05 * tl)
-        delta = np.where(grow, np.minimum(2.0 * self._delta, self.cap), self._delta)
-        delta = np.where(moved & (m.off > 0.25 * tl), np.minimum(delta, 0.5 * tl), delta)
+        grow = (np.abs(m.off) < 0.05 * tl) & (tl >= 0.5 * self._delta)  # stepped to the rim
+        delta = np.where(
+            m.off > np.maximum(0.25 * tl, 1e-9),  # tl is inf right after a start
+            np.minimum(self._delta, 0.5 * tl),
+            np.where(grow, np.minimum(2.0 * self._delta, self.cap), self._delta),
+        )
         delta = np.maximum(delta, 1e-6 * self.cap)
         t = descent.newton_slide(m, pieces, psi, U, inv_uu, delta, self.p["damping"], self.convex)
         rev = dot(t, self._t_prev) < 0.0
@@ -608,29 +662,29 @@ class DistanceEstimator:
         return ",".join(sorted({self._method(p) for p in self.obstacles[m].shape.pieces()}))
 
     def _build(self):
-        cols = []  # (group key, owner, piece)
+        cols = []  # (group key, sub-key, owner, piece)
         for m, o in enumerate(self.obstacles):
-            moving = o.motion.moving
             for piece in o.shape.pieces():
                 method = self._method(piece)
+                sub, key = (), (method,)
                 if method == "descent":
-                    if isinstance(piece, Primitive):
-                        key = ("descent", piece._key(), moving)
-                    else:
-                        key = ("descent", "composite", id(piece), m)
-                else:
-                    key = (method, moving)
-                cols.append((key, m, piece))
-        order = []
-        for key, _, _ in cols:
+                    sub = piece._key() if isinstance(piece, Primitive) else ("composite", id(piece))
+                    # smooth shapes (one piece) and R-function pieces step differently
+                    key = (method, piece._eval_pieces(np.zeros((1, 3)), 1)[0].shape[-1] == 1)
+                cols.append((key, sub, m, piece))
+        order, subs = [], []
+        for key, sub, _, _ in cols:
             if key not in order:
                 order.append(key)
-        cols.sort(key=lambda c: order.index(c[0]))
+            if sub not in subs:
+                subs.append(sub)
+        cols.sort(key=lambda c: (order.index(c[0]), subs.index(c[1])))
+        cols = [(key, m, piece) for key, _, m, piece in cols]
         self.owner = np.array([m for _, m, _ in cols], dtype=int)
         self.n_cols = len(cols)
         R0, c0 = [], []
         for key, _, piece in cols:
-            if key[0] == "box" or (key[0] == "descent" and key[1] != "composite"):
+            if key[0] == "box" or (key[0] == "descent" and isinstance(piece, Primitive)):
                 R0.append(piece.rotation), c0.append(piece.center)
             else:
                 R0.append(np.eye(3)), c0.append(np.zeros(3))

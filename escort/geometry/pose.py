@@ -53,14 +53,25 @@ def skew(w: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(rotvec: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a rotation vector (axis times angle [rad]), Rodrigues' formula."""
-    r = np.asarray(rotvec, dtype=float).reshape(3)
-    theta = math.sqrt(float(r @ r))
-    K = skew(r)
-    if theta < 1e-8:  # second-order series, exact to rounding for tiny angles
-        return np.eye(3) + K + 0.5 * (K @ K)
-    return (
-        np.eye(3) + (math.sin(theta) / theta) * K + ((1.0 - math.cos(theta)) / theta**2) * (K @ K)
+    """Rotation matrix of a rotation vector (axis times angle [rad]), Rodrigues' formula.
+
+    R = I + a K + b K^2 with K = [r]x, a = sin(th)/th, b = (1 - cos(th))/th^2 (second-order
+    series below 1e-4 rad). Scalar arithmetic: this is on the per-step path of spinning motions.
+    """
+    x, y, z = (float(v) for v in np.asarray(rotvec, dtype=float).reshape(3))
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-8:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array(
+        [
+            [1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
+            [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
+            [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)],
+        ]
     )
 
 

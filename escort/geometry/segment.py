@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from escort.geometry._fast import dot
+
 __all__ = [
     "SegmentClosest",
     "point_segment",
@@ -103,25 +105,6 @@ def segment_segment_grid(a0, a1, b0, b1) -> SegmentClosest:
     return SegmentClosest(s, t, p, q, np.sqrt(np.einsum("kmi,kmi->km", d, d)))
 
 
-# The 12 edges of the box [-h, h]^3 as sign patterns (12, 2, 3): edge k along axis i runs
-# from -h_i to +h_i with the other two coordinates at +-h_j, +-h_k.
-def _edge_signs() -> np.ndarray:
-    out = []
-    for axis in range(3):
-        j, k = (axis + 1) % 3, (axis + 2) % 3
-        for sj in (-1.0, 1.0):
-            for sk in (-1.0, 1.0):
-                e0, e1 = np.zeros(3), np.zeros(3)
-                e0[axis], e1[axis] = -1.0, 1.0
-                e0[j] = e1[j] = sj
-                e0[k] = e1[k] = sk
-                out.append([e0, e1])
-    return np.array(out)
-
-
-_EDGE_SIGNS = _edge_signs()
-
-
 class BoxClosest(NamedTuple):
     """Closest points between a segment and the box [-h, h]^3 (box frame)."""
 
@@ -136,48 +119,56 @@ class BoxClosest(NamedTuple):
 def segment_box(a0, a1, h) -> BoxClosest:
     """Closest points between the segment a0-a1 and the axis-aligned box [-h, h] (box frame).
 
-    Exact when the segment stays outside: the minimum over the two endpoint-to-box distances
-    (clamping) and the twelve segment-edge distances (a closest pair with the segment's point
-    inside it and the box's point inside a face means the segment is parallel to the face, and
-    sliding along it reaches an endpoint or an edge at the same distance). When the segment
-    enters the box the distance is minus a penetration estimate: the largest depth
-    min_i (h_i - |x_i|) over the endpoints and the midpoint of the chord inside the box.
+    Exact when the segment stays outside. Along the segment p(s) = a0 + s (a1 - a0) the
+    squared distance to the box, sum_i max(|p_i(s)| - h_i, 0)^2, is a convex piecewise
+    quadratic in s whose pieces meet where a coordinate crosses a face plane (at most six
+    breakpoints). Its minimum is at a breakpoint, an end, or the minimizer of one piece's
+    quadratic: all of them are evaluated at once. When the segment enters the box the
+    distance is minus a penetration estimate: the largest depth min_i (h_i - |x_i|) over the
+    ends and the midpoint of the chord inside the box.
     """
     a0, a1, h = (np.asarray(v, dtype=float) for v in (a0, a1, h))
-    lead = np.broadcast_shapes(a0.shape[:-1], a1.shape[:-1], h.shape[:-1])
-    a0, a1, h = (np.broadcast_to(v, (*lead, 3)) for v in (a0, a1, h))
+    if a0.shape != a1.shape:
+        a0, a1 = np.broadcast_arrays(a0, a1)
     u = a1 - a0
-    # --- outside: endpoints and edges
-    qa, qb = np.clip(a0, -h, h), np.clip(a1, -h, h)
-    edges = _EDGE_SIGNS * h[..., None, None, :]  # (..., 12, 2, 3)
-    ss = segment_segment(a0[..., None, :], a1[..., None, :], edges[..., 0, :], edges[..., 1, :])
-    da, db = a0 - qa, a1 - qb
-    cand_d = np.concatenate(
-        [np.sqrt(_dot(da, da))[..., None], np.sqrt(_dot(db, db))[..., None], ss.distance], axis=-1
-    )  # (..., 14)
-    j = np.argmin(cand_d, axis=-1)
-    cand_s = np.concatenate([np.zeros((*lead, 1)), np.ones((*lead, 1)), ss.s], axis=-1)
-    cand_q = np.concatenate([qa[..., None, :], qb[..., None, :], ss.q], axis=-2)
-    s = np.take_along_axis(cand_s, j[..., None], axis=-1)[..., 0]
-    q = np.take_along_axis(cand_q, j[..., None, None], axis=-2)[..., 0, :]
-    dist = np.take_along_axis(cand_d, j[..., None], axis=-1)[..., 0]
-    p = a0 + s[..., None] * u
-    diff = p - q
-    # --- does the segment touch or enter the box? (slab clipping)
+    lo, hi = -h - a0, h - a0  # broadcast to the pairs' shape
+    lead = lo.shape[:-1]
+    if a0.shape[:-1] != lead:
+        a0, u = np.broadcast_to(a0, lo.shape), np.broadcast_to(u, lo.shape)
+    # --- outside: breakpoints, piece minimizers, best candidate
     u_ok = np.abs(u) > 1e-300
     u_s = np.where(u_ok, u, 1.0)
-    t1, t2 = (-h - a0) / u_s, (h - a0) / u_s
-    inside_slab = np.abs(a0) <= h
-    lo = np.where(u_ok, np.minimum(t1, t2), np.where(inside_slab, -np.inf, np.inf))
-    hi = np.where(u_ok, np.maximum(t1, t2), np.where(inside_slab, np.inf, -np.inf))
-    t_in = np.maximum(np.max(lo, axis=-1), 0.0)
-    t_out = np.minimum(np.min(hi, axis=-1), 1.0)
-    inside = t_in <= t_out
-    # --- normal of the outside case
-    dn = np.sqrt(_dot(diff, diff))
-    ok = dn > 1e-15
-    normal = diff / np.where(ok, dn, 1.0)[..., None]
-    if np.any(inside) or not np.all(ok):
+    inv_u = np.where(u_ok, 1.0 / u_s, 0.0)  # zero for a coordinate that does not change
+    bp = np.concatenate([lo * inv_u, hi * inv_u, np.zeros((*lead, 1))], axis=-1)
+    bp = np.minimum(np.maximum(bp, 0.0), 1.0)  # (..., 7): where pieces start (and s = 0)
+    a0e, ue, he = a0[..., None, :], u[..., None, :], h[..., None, :]
+    # The piece starting at each breakpoint: its active coordinates just after it and the
+    # minimizer of its quadratic (exact when it lies in that piece; a candidate anyway).
+    z = a0e + (bp + 1e-7)[..., None] * ue
+    au = (np.abs(z) > he) * ue
+    num = dot(au, np.sign(z) * he - a0e)
+    s_star = np.minimum(np.maximum(num / (dot(au, ue) + 1e-300), 0.0), 1.0)
+    cands = np.concatenate([bp, s_star, np.ones((*lead, 1))], axis=-1)  # (..., 15)
+    ex = np.maximum(np.abs(a0e + cands[..., None] * ue) - he, 0.0)
+    j = np.argmin(dot(ex, ex), axis=-1)
+    flat = cands.reshape(-1, cands.shape[-1])
+    s = flat[np.arange(flat.shape[0]), j.reshape(-1)].reshape(lead)
+    p = a0 + s[..., None] * u
+    q = np.minimum(np.maximum(p, -h), h)
+    diff = p - q
+    dist = np.sqrt(_dot(diff, diff))
+    ok = dist > 1e-15
+    normal = diff / (dist + 1e-300)[..., None]
+    inside = np.zeros(dist.shape, dtype=bool)
+    if not ok.all():
+        # The segment touches or enters the box: clip it against the slabs.
+        t1, t2 = lo / u_s, hi / u_s
+        inside_slab = np.abs(a0) <= h
+        lo = np.where(u_ok, np.minimum(t1, t2), np.where(inside_slab, -np.inf, np.inf))
+        hi = np.where(u_ok, np.maximum(t1, t2), np.where(inside_slab, np.inf, -np.inf))
+        t_in = np.maximum(np.max(lo, axis=-1), 0.0)
+        t_out = np.minimum(np.min(hi, axis=-1), 1.0)
+        inside = t_in <= t_out
         # Depth estimate at the endpoints and the chord midpoint; face normal of the
         # nearest face of the deepest of them.
         t_in_s = np.where(inside, t_in, 0.0)

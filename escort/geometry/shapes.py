@@ -288,8 +288,11 @@ class HalfSpace(Primitive):
 class Cylinder(Primitive):
     """Solid circular cylinder along the local z axis: ``radius``, ``half_length`` [m].
 
-    beta = Z1(rho - r, |z| - h) with rho = sqrt(x^2 + y^2): the intersection (4.5) of an
-    infinite round bar and a slab. 3-D only (a planar cylinder is a :class:`Box`).
+    beta is the exact signed distance: with d_r = rho - r, d_z = |z| - h,
+    beta = |(max(d_r, 0), max(d_z, 0))| + min(max(d_r, d_z), 0). Its zero set is that of the
+    R-function Z1(rho - r, |z| - h) (4.5) of a round bar and a slab, but outside it is
+    continuously differentiable (near the rims it is the distance to the rim circle), so the
+    estimator treats a cylinder as one smooth piece. 3-D only (a planar cylinder is a Box).
     """
 
     def __init__(
@@ -302,30 +305,53 @@ class Cylinder(Primitive):
         self._arr = {"r": np.float64(self.radius), "h": np.float64(self.half_length)}
 
     @classmethod
-    def _canonical_pieces(cls, key, arr, z, order):
+    def _canonical(cls, key, arr, z, order):
         r, hl = arr["r"], arr["h"]
-        rho = np.sqrt(z[..., 0] ** 2 + z[..., 1] ** 2)
-        ok = rho > 0.0
-        rho_s = np.where(ok, rho, 1.0)
-        b = np.stack([rho - r, np.abs(z[..., 2]) - hl], axis=-1)
-        G = np.zeros((*z.shape[:-1], 2, 3))
-        G[..., 0, 0] = np.where(ok, z[..., 0] / rho_s, 0.0)
-        G[..., 0, 1] = np.where(ok, z[..., 1] / rho_s, 0.0)
-        G[..., 1, 2] = np.sign(z[..., 2])
+        x, y, zz = z[..., 0], z[..., 1], z[..., 2]
+        rho = np.sqrt(x * x + y * y)
+        dr, dz = rho - r, np.abs(zz) - hl
+        orr, ozz = np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+        out = np.sqrt(orr * orr + ozz * ozz)
+        b = out + np.minimum(np.maximum(dr, dz), 0.0)
+        sz = np.where(zz >= 0.0, 1.0, -1.0)
+        if rho.min() > 0.0 and out.min() > 0.0:  # all outside, off the axis: no special cases
+            outside, side_in = True, False
+            inv_rho = 1.0 / rho
+            ex, ey = x * inv_rho, y * inv_rho
+            inv_out = 1.0 / out
+            wr, wz = orr * inv_out, ozz * inv_out
+        else:
+            ok = rho > 0.0
+            rho_s = np.where(ok, rho, 1.0)
+            ex, ey = np.where(ok, x / rho_s, 1.0), np.where(ok, y / rho_s, 0.0)  # radial unit
+            outside = out > 0.0
+            inv_out = 1.0 / np.where(outside, out, 1.0)
+            side_in = dr >= dz
+            wr = np.where(outside, orr * inv_out, side_in * 1.0)  # radial weight of the gradient
+            wz = np.where(outside, ozz * inv_out, ~side_in * 1.0)  # axial weight
+        g = np.empty(z.shape)
+        g[..., 0] = wr * ex
+        g[..., 1] = wr * ey
+        g[..., 2] = wz * sz
         H = None
         if order >= 2:
-            # Hessian of rho: (I2 - e e^T) / rho, bounded near the axis (used as a metric only).
-            rho_c = np.maximum(rho, 1e-6 * r)
-            ex, ey = z[..., 0] / rho_c, z[..., 1] / rho_c
-            H = np.zeros((*z.shape[:-1], 2, 3, 3))
-            H[..., 0, 0, 0] = (1.0 - ex * ex) / rho_c
-            H[..., 0, 1, 1] = (1.0 - ey * ey) / rho_c
-            H[..., 0, 0, 1] = H[..., 0, 1, 0] = -ex * ey / rho_c
-        return b, G, H
-
-    @classmethod
-    def _canonical(cls, key, arr, z, order):
-        return r_combine(*cls._canonical_pieces(key, arr, z, order))
+            # In the (radial, azimuthal, axial) frame: the rim's distance-to-a-circle terms and
+            # the azimuthal curvature 1/rho of the side (and of the rim, weighted by wr).
+            rim = (orr > 0.0) & (ozz > 0.0)
+            side = ((orr > 0.0) & (ozz == 0.0)) | (~np.asarray(outside) & side_in)
+            rim_inv = rim * inv_out
+            c_rr = rim_inv * wz * wz
+            c_rz = -(rim_inv * wr * wz * sz)
+            c_tt = (rim * wr + side) / np.maximum(rho, 1e-6 * r)
+            exx, eyy, exy = ex * ex, ey * ey, ex * ey
+            H = np.zeros((*z.shape, 3))
+            H[..., 0, 0] = c_rr * exx + c_tt * eyy
+            H[..., 1, 1] = c_rr * eyy + c_tt * exx
+            H[..., 0, 1] = H[..., 1, 0] = (c_rr - c_tt) * exy
+            H[..., 2, 2] = rim_inv * wr * wr
+            H[..., 0, 2] = H[..., 2, 0] = c_rz * ex
+            H[..., 1, 2] = H[..., 2, 1] = c_rz * ey
+        return b, g, H
 
     def __repr__(self):
         return (

@@ -289,3 +289,15 @@ def test_rotation_formats_agree():
     q = [0.0, 0.0, np.sin(0.15), np.cos(0.15)]
     assert as_rotation(q) == pytest.approx(R)
     assert as_rotation(R.tolist()) == pytest.approx(R)
+
+
+def test_cylinder_beta_is_the_signed_distance(rng):
+    """The cylinder's beta is its exact signed distance (smooth outside, one piece)."""
+    cyl = Cylinder([0.1, 0.0, 0.2], 0.3, 0.4, ROT)
+    z = rng.uniform(-1.0, 1.0, size=(2000, 3))
+    x = cyl.center + z @ cyl.rotation.T
+    dr, dz = np.hypot(z[:, 0], z[:, 1]) - 0.3, np.abs(z[:, 2]) - 0.4
+    ref = np.hypot(np.maximum(dr, 0), np.maximum(dz, 0)) + np.minimum(np.maximum(dr, dz), 0)
+    assert cyl.value(x) == pytest.approx(ref, abs=1e-12)
+    out = ref > 1e-6
+    assert np.linalg.norm(cyl.gradient(x[out]), axis=1) == pytest.approx(1.0)
