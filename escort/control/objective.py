@@ -141,8 +141,22 @@ class LookAt(Objective):
         self.direction = d / np.linalg.norm(d)
         self.frame = frame
         self.up = u / np.linalg.norm(u)
+        self._fixed = None
+        if frame == "world":  # the camera only translates: one orientation for all times
+            z = -self.direction
+            c = cross3(z, self.up)
+            if np.linalg.norm(c) < 1e-9:
+                raise ScenarioError("look_at: the optical axis is parallel to 'up'; roll undefined")
+            x = c / np.linalg.norm(c)
+            self._fixed = np.column_stack([x, cross3(z, x), z])
+            self._offset = self.standoff * self.direction
 
     def reference(self, leader_tool: MovingFrame) -> MovingFrame:
+        if self._fixed is not None:
+            z = np.zeros(3)
+            return MovingFrame(
+                leader_tool.x + self._offset, self._fixed, leader_tool.v, z, leader_tool.a, z
+            )
         s, up = self.standoff, self.up
         w, dw = leader_tool.omega, leader_tool.domega
         if self.frame == "tool":

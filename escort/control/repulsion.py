@@ -161,9 +161,13 @@ class JointLimitField:
         self.max_force = max_force
         # joints with ranges wider than a turn (A4, A6 of the KR16) still have limits
         self.active = np.isfinite(self.lower) & np.isfinite(self.upper)
+        self._zero = np.zeros(len(self.lower))
+        self._zero.setflags(write=False)
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """u_c (nq,) [rad/s^2]."""
+        if float(np.min(np.minimum(q - self.lower, self.upper - q))) > self.rho0:
+            return self._zero if len(self._zero) == len(q) else np.zeros(len(q))
         lo = np.maximum(q - self.lower, self.d_min)
         hi = np.maximum(self.upper - q, self.d_min)
         push_up = np.where(lo <= self.rho0, self.eta * (1.0 / lo - 1.0 / self.rho0) / lo**2, 0.0)

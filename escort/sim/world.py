@@ -32,7 +32,6 @@ from escort.errors import EscortError, ScenarioError
 from escort.geometry import MOTIONS, SHAPES, DistanceEstimator, ExactDistance, Obstacle
 from escort.geometry.exact import to_coal
 from escort.geometry.motion import LinkMotion
-from escort.geometry.segment import segment_segment_grid
 from escort.geometry.shapes import Capsule
 from escort.robot.model import Kinematics, Robot
 
@@ -376,6 +375,7 @@ class World:
         ).reshape(-1, 2)
         self.Kl = len(self.leader_links.lengths) if self.leader_links is not None else 0
         self.leader_radii = self.leader_links.radii if self.leader_links is not None else None
+        self._broad_phase_reaches(follower, q0_follower, leader)
         leader_for_judge = leader if (leader is not None and judge_leader) else None
         self.judge = ClearanceJudge(
             follower,
@@ -451,55 +451,119 @@ class World:
     def _capsule_pairs(
         self, seg, vel, kin, kin_leader, distance, rate, normal, robot_point, obstacle_point
     ):
-        """Leader capsules (into the measured columns) and self pairs (returned as contacts),
-        by one closed-form segment-segment grid: robot bodies x [leader capsules, own capsules]."""
+        """Leader capsules (into the measured columns) and self pairs (returned as contacts).
+
+        A bounding-sphere broad phase picks the pairs that can be within rho0; those get the
+        exact closed-form segment-segment solution, all in one vectorized call.
+        """
         M, Kl = len(self.environment), self.Kl
-        others_a, others_b, others_v, others_r = [], [], [], []
+        pairs_a, pairs_b = [], []  # robot body index, column among the "other" segments
+        centers = seg.sum(axis=1)  # twice the centers: the reaches below are doubled too
         if Kl:
-            lc, lv = kin_leader.capsules, kin_leader.capsule_velocities()
-            others_a.append(lc[:, 0])
-            others_b.append(lc[:, 1])
-            others_v.append(lv)
-            others_r.append(self.leader_radii)
+            lc = kin_leader.capsules
+            d = centers[:, None, :] - lc.sum(axis=1)[None, :, :]
+            ka, kb = np.nonzero(np.einsum("kli,kli->kl", d, d) <= self._leader_reach2)
+            pairs_a.append(ka)
+            pairs_b.append(kb)
         own = len(self.self_pairs) > 0
         if own:
-            others_a.append(seg[:, 0])
-            others_b.append(seg[:, 1])
-            others_v.append(vel)
-            others_r.append(self.radii)
-        b0, b1 = np.concatenate(others_a), np.concatenate(others_b)
-        bv = np.concatenate(others_v)
-        br = np.concatenate(others_r)
-        c = segment_segment_grid(seg[:, 0], seg[:, 1], b0, b1)  # (K, Kl [+ K])
-        gap = c.distance - self.radii[:, None] - br[None, :]
-        diff = c.p - c.q
-        length = np.maximum(c.distance, 1e-12)[..., None]
-        n = np.where(c.distance[..., None] > 1e-12, diff / length, np.array([0.0, 0.0, 1.0]))
-        va = vel[:, None, 0] + c.s[..., None] * (vel[:, None, 1] - vel[:, None, 0])
-        vb = bv[None, :, 0] + c.t[..., None] * (bv[None, :, 1] - bv[None, :, 0])
-        d_dot = np.einsum("kmi,kmi->km", va - vb, n)
-        pa = c.p - self.radii[:, None, None] * n
-        pb = c.q + br[None, :, None] * n
-        if Kl:
-            distance[:, M:] = gap[:, :Kl]
-            rate[:, M:] = d_dot[:, :Kl]
-            normal[:, M:] = n[:, :Kl]
-            robot_point[:, M:] = pa[:, :Kl]
-            obstacle_point[:, M:] = pb[:, :Kl]
-        if not own:
+            sa, sb = self.self_pairs[:, 0], self.self_pairs[:, 1]
+            d = centers[sa] - centers[sb]
+            near = np.einsum("pi,pi->p", d, d) <= self._self_reach2
+            pairs_a.append(sa[near])
+            pairs_b.append(Kl + sb[near])
+        a = np.concatenate(pairs_a)
+        b = np.concatenate(pairs_b)
+        if len(a) == 0:
             return None
-        a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
-        cols = Kl + b
-        g = gap[a, cols]
-        near = g <= self.rho0
-        a, b, cols, g = a[near], b[near], cols[near], g[near]
-        nn = n[a, cols]
-        keys = 10**6 + np.flatnonzero(near)
+        # the other segments: leader capsules first, then the robot's own
+        if Kl and own:
+            others = np.concatenate([lc, seg])
+            others_v = np.concatenate([kin_leader.capsule_velocities(), vel])
+            others_r = np.concatenate([self.leader_radii, self.radii])
+        elif Kl:
+            others, others_v, others_r = lc, kin_leader.capsule_velocities(), self.leader_radii
+        else:
+            others, others_v, others_r = seg, vel, self.radii
+        c = closest_segment_points(seg[a, 0], seg[a, 1], others[b, 0], others[b, 1])
+        gap = c.distance - self.radii[a] - others_r[b]
+        unit = c.distance[:, None] > 1e-12
+        n = np.where(unit, (c.p - c.q) / np.maximum(c.distance, 1e-12)[:, None], _Z_AXIS)
+        va = vel[a, 0] + c.s[:, None] * (vel[a, 1] - vel[a, 0])
+        vb = others_v[b, 0] + c.t[:, None] * (others_v[b, 1] - others_v[b, 0])
+        d_dot = np.einsum("pi,pi->p", va - vb, n)
+        pa = c.p - self.radii[a, None] * n
+        pb = c.q + others_r[b, None] * n
+        leader = b < Kl
+        if leader.any():
+            la, lb = a[leader], M + b[leader]
+            distance[la, lb] = gap[leader]
+            rate[la, lb] = d_dot[leader]
+            normal[la, lb] = n[leader]
+            robot_point[la, lb] = pa[leader]
+            obstacle_point[la, lb] = pb[leader]
+        mine = ~leader & (gap <= self.rho0)
+        if not mine.any():
+            return None
+        g, rate_s, nn = gap[mine], d_dot[mine], n[mine]
+        # one key per (capsule, capsule) pair and side, stable while the pair stays near
+        keys = 10**6 + a[mine] * 100 + (b[mine] - Kl)
         return (
             np.concatenate([g, g]),
-            np.concatenate([d_dot[a, cols], d_dot[a, cols]]),
+            np.concatenate([rate_s, rate_s]),
             np.concatenate([nn, -nn]),
-            np.concatenate([pa[a, cols], pb[a, cols]]),
-            np.concatenate([a, b]),
-            np.concatenate([keys, keys + len(self.self_pairs)]),
+            np.concatenate([pa[mine], pb[mine]]),
+            np.concatenate([a[mine], b[mine] - Kl]),
+            np.concatenate([keys, keys + 10**5]),
         )
+
+    def _broad_phase_reaches(self, follower: Robot, q0: np.ndarray, leader: Robot | None):
+        """Squared (doubled) bounding-sphere reaches: capsules are rigid, so a segment's
+        half length plus radius bounds it around its center; two bodies can be within rho0
+        only if their centers are within the sum of their bounds plus rho0."""
+
+        def bounds(robot, q, radii, whole):
+            if not whole:
+                return radii.copy()
+            caps = robot.capsules(q)
+            return 0.5 * np.linalg.norm(caps[:, 1] - caps[:, 0], axis=1) + radii
+
+        own = bounds(follower, q0, self.radii, self.whole_robot)
+        if self.Kl:
+            other = bounds(leader, leader.home, self.leader_radii, True)
+            self._leader_reach2 = (2.0 * (own[:, None] + other[None, :] + self.rho0)) ** 2
+        if len(self.self_pairs):
+            a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
+            self._self_reach2 = (2.0 * (own[a] + own[b] + self.rho0)) ** 2
+
+
+_Z_AXIS = np.array([0.0, 0.0, 1.0])
+
+
+class _Closest(NamedTuple):
+    s: np.ndarray
+    t: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    distance: np.ndarray
+
+
+def closest_segment_points(a0, a1, b0, b1) -> _Closest:
+    """Closest points of paired segments (P, 3) by three clamped solves (few numpy calls).
+
+    With u = a1 - a0, v = b1 - b0, w = a0 - b0: s on the infinite lines, clamped; t for that
+    s, clamped; s again for that t, clamped. This is the exact solution for segments,
+    parallel and zero-length ones included (the same scheme as
+    :func:`escort.geometry.segment.segment_segment_grid`; tests compare with
+    :func:`~escort.geometry.segment.segment_segment`).
+    """
+    X = np.stack([a1 - a0, b1 - b0, a0 - b0], axis=1)  # (P, 3 vectors, 3)
+    G = np.einsum("pik,pjk->pij", X, X)  # every dot product at once
+    uu, uv, vv, uw, vw = G[:, 0, 0], G[:, 0, 1], G[:, 1, 1], G[:, 0, 2], G[:, 1, 2]
+    s = np.clip((uv * vw - vv * uw) / (uu * vv - uv * uv + 1e-300), 0.0, 1.0)
+    t = np.clip((uv * s + vw) / (vv + 1e-300), 0.0, 1.0)
+    s = np.clip((uv * t - uw) / (uu + 1e-300), 0.0, 1.0)
+    p = a0 + s[:, None] * X[:, 0]
+    q = b0 + t[:, None] * X[:, 1]
+    d = p - q
+    return _Closest(s, t, p, q, np.sqrt(np.einsum("pi,pi->p", d, d)))
