@@ -141,3 +141,55 @@ def test_corner_of_three_walls_is_well_defined(whole):
         assert np.all(np.isfinite(out.extra_position))
     np.testing.assert_allclose(out.projector, 0.0, atol=1e-15)
     del whole
+
+
+def test_beta_sign_makes_the_tangential_orientation_error_linear():
+    """(6.93) on eps = -Phi_e: with beta = gamma(P_o; -Phi_e, -Phi_e'), the orientation error
+    tangent to a turning n_o follows eps_m'' = -kpo eps_m - kdo eps_m' whatever the push along
+    n_o; the printed sign (beta on +Phi_e) does not (docs/errata.md)."""
+    import pinocchio as pin
+
+    from escort.control.orientation import OrientationError, orientation_command, rpy_matrix
+    from escort.control.projection import S, gamma_single
+
+    kpo, kdo, dt, T = 16.0, 8.0, 2e-4, 1.5
+    times = np.arange(int(T / dt)) * dt
+
+    def n_o(t):
+        a, b = 0.6 * t + 0.2, 0.3 * np.sin(1.1 * t) + 1.0
+        return np.array([np.sin(b) * np.cos(a), np.sin(b) * np.sin(a), np.cos(b)])
+
+    def rates(t, h=1e-4):
+        n0, np_, nm = n_o(t), n_o(t + h), n_o(t - h)
+        return n0, (np_ - nm) / (2 * h), (np_ - 2 * n0 + nm) / (h * h)
+
+    R_d = rpy_matrix(np.array([0.3, -0.2, 0.4]))
+
+    def run(sign):
+        R, w = rpy_matrix(np.array([0.5, 0.1, 0.2])), np.zeros(3)
+        E = np.linalg.svd(S(n_o(0.0)))[0][:, :2]
+        out = []
+        for t in times:
+            err = OrientationError(R, w, R_d, np.zeros(3))
+            eps, deps = -err.Phi, -err.Phi_dot
+            out.append(E.T @ eps)
+            n, dn, ddn = rates(t)
+            beta = sign * gamma_single(n, dn, ddn, eps, deps, kdo)
+            push = (2.0 + np.sin(3 * t)) * n
+            u = orientation_command(err, np.zeros(3), kpo, kdo, extra=push + beta)
+            w_mid = w + 0.5 * dt * u
+            R = pin.exp3(w_mid * dt) @ R
+            w = w + dt * u
+            P_dot = -(np.outer(dn, n) + np.outer(n, dn))
+            E = E + dt * P_dot @ E
+            Q, Rq = np.linalg.qr(E)
+            E = Q * np.sign(np.diag(Rq))
+        return np.array(out)
+
+    mine, printed = run(1.0), run(-1.0)
+    x0, v0 = mine[0], (mine[1] - mine[0]) / dt
+    wn = np.sqrt(kpo)
+    linear = (x0[None] + (v0 + wn * x0)[None] * times[:, None]) * np.exp(-wn * times)[:, None]
+    gap_mine = np.abs(mine - linear).max()
+    assert gap_mine < 0.02 * np.abs(x0).max()
+    assert np.abs(printed - linear).max() > 5 * gap_mine
