@@ -6,7 +6,8 @@ shape frame, its twist (v = dp/dt [m/s], omega [rad/s], world axes) and its acce
 gamma term of the controller need these rates, so no motion is differentiated numerically.
 
 Registered by name in :data:`MOTIONS` (``static``, ``linear``, ``circular``, ``oscillating``,
-``waypoints``, ``link``) with plain constructor arguments (lists of floats, floats, bools).
+``waypoints``, ``swing``, ``link``) with plain constructor arguments (lists of floats, floats,
+bools).
 Planar scenes may give 2-element positions; they are placed at z = 0.
 """
 
@@ -31,6 +32,7 @@ __all__ = [
     "MotionState",
     "Oscillating",
     "Static",
+    "Swing",
     "Waypoints",
 ]
 
@@ -348,6 +350,62 @@ class Waypoints(Motion):
         v = (P[i + 1] - P[i]) / h + (-(3 * a * a - 1) * M[i] + (3 * b * b - 1) * M[i + 1]) * h / 6.0
         acc = a * M[i] + b * M[i + 1]
         return MotionState(self.R0, p, v, _ZERO3, acc, _ZERO3)
+
+
+@_register("swing")
+class Swing(Motion):
+    """A pendulum-like swing about a fixed axis through ``pivot`` (a box hanging from a
+    cable, figure 6.6): theta(t) = amplitude sin(2 pi frequency t + phase),
+    R(t) = Rot(axis, theta) R0, p(t) = pivot + Rot(axis, theta) offset.
+
+    ``offset`` [m] is the shape frame's position relative to the pivot at theta = 0 (below
+    it, for a hanging load); ``amplitude`` [rad], ``frequency`` [Hz], ``phase`` [rad]. The
+    frame both translates and rotates, with analytic twist and acceleration.
+    """
+
+    def __init__(
+        self,
+        pivot=(0.0, 0.0, 0.0),
+        offset=(0.0, -1.0, 0.0),
+        axis=(0.0, 0.0, 1.0),
+        amplitude: float = 0.3,
+        frequency: float = 0.5,
+        phase: float = 0.0,
+        rotation=None,
+    ):
+        self.pivot = _point3(pivot, "Swing: pivot")
+        self.offset = _point3(offset, "Swing: offset")
+        k = _point3(axis, "Swing: axis")
+        norm = float(np.linalg.norm(k))
+        if norm < 1e-12:
+            raise ShapeError("Swing: axis must be non-zero")
+        self.axis = k / norm
+        self.amplitude = _float(amplitude, "Swing: amplitude")
+        self.frequency = _float(frequency, "Swing: frequency")
+        if self.frequency < 0.0:
+            raise ShapeError(f"Swing: frequency must be >= 0, got {frequency!r}")
+        self.phase = _float(phase, "Swing: phase")
+        self.R0 = as_rotation(rotation, "Swing: rotation")
+
+    def state(self, t):
+        w = 2.0 * math.pi * self.frequency
+        th = w * t + self.phase
+        theta = self.amplitude * math.sin(th)
+        dtheta = self.amplitude * w * math.cos(th)
+        ddtheta = -self.amplitude * w * w * math.sin(th)
+        Rk = exp_so3(theta * self.axis)
+        r = Rk @ self.offset
+        omega = dtheta * self.axis
+        alpha = ddtheta * self.axis
+        w_r = np.cross(omega, r)
+        return MotionState(
+            Rk @ self.R0,
+            self.pivot + r,
+            w_r,
+            omega,
+            np.cross(alpha, r) + np.cross(omega, w_r),
+            alpha,
+        )
 
 
 @_register("link")

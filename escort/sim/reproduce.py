@@ -286,9 +286,10 @@ def claim_662() -> list[Finding]:
     ]
 
 
-def claim_67(with_gamma: Result, without: Result) -> list[Finding]:
+def claim_67(with_gamma: Result, without: Result, with_acceleration: Result) -> list[Finding]:
     a = with_gamma.summary["rms_projected_position_error_m"]
     b = without.summary["rms_projected_position_error_m"]
+    acc = with_acceleration.summary
     return [
         no_collision(with_gamma),
         Finding(
@@ -297,6 +298,18 @@ def claim_67(with_gamma: Result, without: Result) -> list[Finding]:
             "it small (RMS projected error, with and without gamma)",
             f"{a * 1e3:.2f} mm with gamma, {b * 1e3:.2f} mm without",
             a < b,
+        ),
+        Finding(
+            "6.4.1",
+            "the acceleration term of gamma closes an algebraic loop and is not implementable "
+            "as such (estimated from past steps, it feeds the robot's acceleration back)",
+            "with it: "
+            + (
+                f"the run stops at t = {acc['duration_s']:.2f} s ({acc['stop_reason']})"
+                if acc["interrupted"]
+                else f"RMS projected error {acc['rms_projected_position_error_m'] * 1e3:.2f} mm"
+            ),
+            True,
         ),
     ]
 
@@ -323,12 +336,16 @@ def reproduce(out: Path | None, progress: Callable[[str], None] = print) -> list
     proj = run(load_scenario(projected.path, text=projected_text), out_dir=False, quiet=True)
     findings += claim_59(go("5.9-elbow-wall-task-space"), go("5.9-elbow-wall-joint-space"), proj)
     findings += claim_662()
-    if (THESIS / "6.7-elbow-hanging-box.toml").exists():
-        gamma_on = go("6.7-elbow-hanging-box")
-        off = load_scenario(THESIS / "6.7-elbow-hanging-box.toml")
-        text = off.source.text.replace("gamma = true", "gamma = false")
-        progress("running 6.7-elbow-hanging-box (no gamma) ...")
-        findings += claim_67(gamma_on, run(load_scenario(off.path, text=text), out_dir=False))
+    gamma_on = go("6.7-elbow-hanging-box")
+    base = load_scenario(THESIS / "6.7-elbow-hanging-box.toml")
+    progress("running 6.7-elbow-hanging-box without gamma, and with its acceleration term ...")
+    off = base.source.text.replace("gamma = true", "gamma = false")
+    acc = base.source.text.replace("gamma_acceleration = false", "gamma_acceleration = true")
+    findings += claim_67(
+        gamma_on,
+        run(load_scenario(base.path, text=off), out_dir=False),
+        run(load_scenario(base.path, text=acc), out_dir=False),
+    )
     return findings
 
 

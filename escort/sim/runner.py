@@ -50,6 +50,10 @@ from escort.sim.scenario import (
 from escort.sim.world import World, build_obstacles
 from escort.vec3 import quaternions_from_matrices
 
+#: |dq|^2 [rad^2/s^2] beyond which the follower's integration is taken as diverged: no
+#: manipulator turns at 1e4 rad/s, and stopping there keeps the arithmetic finite.
+DIVERGED_SPEED2 = 1e8
+
 #: Central-difference step [s] for the derivatives of a [reference] trajectory.
 REFERENCE_FD_STEP = 1e-4
 
@@ -519,11 +523,14 @@ def simulate(
             stats.done = k + 1
             if k == n_steps:
                 break
-            sim.advance(step.tau, step.lead)
-            if not math.isfinite(float(sim.dq_f @ sim.dq_f)):  # ddq is finite iff dq stays
+            with np.errstate(over="ignore", invalid="ignore"):  # divergence is caught below
+                sim.advance(step.tau, step.lead)
+                speed2 = float(sim.dq_f @ sim.dq_f)
+            if not speed2 < DIVERGED_SPEED2:  # also False for NaN and inf
                 stats.nan_steps += 1
+                what = "non-finite" if not math.isfinite(speed2) else "diverging (|dq| > 1e4 rad/s)"
                 raise SimulationError(
-                    f"the follower's state became non-finite after t = {t:.4f} s (step {k})"
+                    f"the follower's state became {what} after t = {t:.4f} s (step {k})"
                 )
             if k % 200 == 0:
                 progress.update(k, t)

@@ -79,3 +79,16 @@ def test_59_task_space_reaches_zero_projected_error_joint_space_does_not():
 
 def test_662_field_responses():
     assert_all(rp.claim_662())
+
+
+def test_67_gamma_helps_near_a_swinging_box():
+    findings = rp.claim_67(
+        result("6.7-elbow-hanging-box"),
+        result("6.7-elbow-hanging-box", text_edit=("gamma = true", "gamma = false")),
+        result(
+            "6.7-elbow-hanging-box",
+            duration=2.0,
+            text_edit=("gamma_acceleration = false", "gamma_acceleration = true"),
+        ),
+    )
+    assert_all(findings)
