@@ -5,7 +5,8 @@
   :class:`Superellipsoid`, :class:`Superellipse`; composed by the R-functions
   :class:`Intersection` (Z1, 4.5) and :class:`Union` (Z2, 4.6). Registered in :data:`SHAPES`.
 - Motions of a shape frame with analytic rates: :class:`Static`, :class:`Linear`,
-  :class:`Circular`, :class:`Oscillating`, :class:`Waypoints`, :class:`LinkMotion`;
+  :class:`Circular`, :class:`Oscillating`, :class:`Waypoints`, :class:`Swing`,
+  :class:`LinkMotion`;
   registered in :data:`MOTIONS`. An :class:`Obstacle` is a shape carried by a motion.
 - :class:`DistanceEstimator`: robot capsules to obstacles once per control step (closed forms
   and the thesis's warm-started steepest descent (4.12)-(4.18)), returning :class:`Contacts`;
@@ -29,6 +30,7 @@ from escort.geometry.motion import (
     MotionState,
     Oscillating,
     Static,
+    Swing,
     Waypoints,
 )
 from escort.geometry.obstacle import Obstacle
@@ -73,6 +75,7 @@ __all__ = [
     "Static",
     "Superellipse",
     "Superellipsoid",
+    "Swing",
     "Union",
     "Waypoints",
     "closest_points",

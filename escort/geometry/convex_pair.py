@@ -209,8 +209,11 @@ class ConvexPairEstimator:
         xb = Rb @ self.psi_b + pb
         diff = xa - xb
         n, d = _unit(diff)
-        na = Ra @ _unit(_eval(self.a, self.psi_a, 1)[1])[0]
-        nb = Rb @ _unit(_eval(self.b, self.psi_b, 1)[1])[0]
+        za, ga, _ = _eval(self.a, self.psi_a, 1)
+        zb, gb, _ = _eval(self.b, self.psi_b, 1)
+        (na, gna), (nb, gnb) = _unit(Ra @ ga), _unit(Rb @ gb)
+        tol = 0.01 * self._cap  # (converging points, not a start off the surfaces)
+        on_both = abs(float(za)) <= tol * gna and abs(float(zb)) <= tol * gnb
         # Overlap: a point of one inside the other; the two points met where the boundaries
         # cross (normals not opposite: not a mere touch); or a pair facing away from each
         # other, which separated convex shapes never settle in (a spurious equilibrium of
@@ -219,7 +222,8 @@ class ConvexPairEstimator:
         zba = float(_eval(self.a, Ra.T @ (xb - pa), 1)[0])
         facing_away = d > 1e-9 and (float(na @ diff) > 0.5 * d or float(nb @ diff) < -0.5 * d)
         touch_cross = d <= 1e-9 and float(na @ nb) > -1.0 + 1e-6
-        pen = zab < 0.0 or zba < 0.0 or touch_cross or facing_away
+        # (Only meaningful once both points are on their boundaries.)
+        pen = on_both and (zab < 0.0 or zba < 0.0 or touch_cross or facing_away)
         if pen:
             d = -self._overlap(Ra, pa, Rb, pb)
             n = nb

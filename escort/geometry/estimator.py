@@ -8,16 +8,22 @@ obstacle (or union piece)              method
 =====================================  ===============================================
 HalfSpace                              closed form: the lower endpoint (exact)
 Sphere, Capsule, planar circle         closed form: segment-segment (exact)
-Box (3-D or planar rectangle)          closed form: endpoints and the 12 edges (exact)
-Ellipsoid, Superellipsoid/-ellipse,    the thesis's steepest-descent system (4.12)-(4.18),
-Cylinder, planar Capsule,              warm-started from the previous step (4.5),
-Intersection, any other Shape          see :mod:`escort.geometry.descent`
+Box, Ellipsoid, Cylinder,              the thesis's steepest-descent system (4.12)-(4.18),
+Superellipsoid/-ellipse, planar        warm-started from the previous step (4.5), one
+Capsule (stadium), Intersection, any   iteration per update; see :mod:`escort.geometry.descent`
+other Shape
 Union                                  each convex piece on its own, then the closest
 =====================================  ===============================================
 
-``closed_form=False`` sends every obstacle but half-spaces through the descent (the thesis's
-method for everything). The descent state (psi) is kept in each obstacle's own frame, so it
-follows the obstacle's motion for free; only the robot's motion has to be tracked.
+``closed_form="all"`` measures boxes in closed form too (exact, endpoints and faces, see
+:func:`~escort.geometry.segment.segment_box`); ``closed_form=False`` sends every obstacle but
+half-spaces through the descent (the thesis's method for everything). With the ``"newton"``
+step, boxes and cylinders are measured through their exact signed distances (one smooth
+piece each); R-function composites keep their pieces (the rows of J_beta, (4.25)). All the
+shapes of the descent share one batch (one per smooth / piecewise kind), so each update costs
+a fixed number of numpy calls whatever the number of pairs. The descent state (psi) is kept
+in each obstacle's own frame, so it follows the obstacle's motion for free; only the robot's
+motion has to be tracked.
 
 Broad phase: a pair whose bounding-sphere distance exceeds ``rho0`` is inactive; a descent
 batch whose pairs are all inactive is not iterated at all (its state is frozen and restarted
@@ -273,9 +279,27 @@ class _Boxes(_Batch):
         self._write(ctx, bc.distance - ctx.r[:, None], bc.s, P, Q, N)
 
 
-def _canonical_fn(key, arrays):
+def _canonical_fn(key, arrays, smooth: bool):
+    """The batched evaluation of a kind of primitive as pieces; with ``smooth`` its exact
+    signed distance instead when it has one (a box: one smooth piece for the Newton step)."""
     cls = key[0]
+    if smooth and hasattr(cls, "_canonical_sdf"):
+
+        def sdf(z, order):
+            b, g, h = cls._canonical_sdf(key, arrays, z, order)
+            return b[..., None], g[..., None, :], None if h is None else h[..., None, :, :]
+
+        return sdf
     return lambda z, order: cls._canonical_pieces(key, arrays, z, order)
+
+
+def descent_pieces(piece: Shape, smooth: bool) -> int:
+    """How many pieces the descent sees for ``piece`` (1: a smooth shape)."""
+    if isinstance(piece, Primitive):
+        fn = _canonical_fn(piece._key(), {k: np.asarray(v)[None] for k, v in piece._arr.items()},
+                           smooth)  # fmt: skip
+        return fn(np.zeros((1, 3)), 1)[0].shape[-1]
+    return piece._eval_pieces(np.zeros((1, 3)), 1)[0].shape[-1]
 
 
 class _Descent(_Batch):
@@ -295,7 +319,7 @@ class _Descent(_Batch):
                     stop += 1
                 run = shapes[start:stop]
                 arrays = {k: np.stack([np.asarray(x._arr[k]) for x in run]) for k in first._arr}
-                fn = _canonical_fn(key, arrays)
+                fn = _canonical_fn(key, arrays, params["step"] == "newton")
                 bounds += [x.canonical_bound() for x in run]
             else:  # a composite: evaluated in its own frame
                 fn = first._eval_pieces
@@ -426,15 +450,13 @@ class _Descent(_Batch):
         # Report the measured points (back from the offset level onto the surface).
         F, s, psi_r = m.F, m.s, m.psi_p
         dF = np.sqrt(dot(F, F))
+        N = F / (dF + 1e-300)[..., None]
         if newton and self.n_pieces == 1:  # along F: exact for a signed-distance offset
-            u_F = F / (dF + 1e-300)[..., None]
-            psi_r = psi_r - self.level[..., None] * u_F
-            F = F + self.level[..., None] * u_F
+            psi_r = psi_r - self.level[..., None] * N
             dF = dF + self.level
         inside = atP[0].max(axis=-1) < 0.0 if atP[0].shape[-1] > 1 else atP[0][..., 0] < 0.0
-        N = F / (dF + 1e-300)[..., None]
         dist_axis = dF
-        touch = inside | (dF <= 1e-9)
+        touch = inside | (dF <= 1e-9 + 3.0 * lev)  # (on the offset: within its thickness)
         if touch.any():
             _, depth = descent.inside_depth(atP)
             dist_axis = np.where(inside, -depth, dF)
@@ -556,8 +578,8 @@ class DistanceEstimator:
             projection; default True).
         step_cap: trust-region radius of a ``"newton"`` step, relative to the obstacle size.
         damping: Levenberg-Marquardt term of the ``"newton"`` metric (dimensionless).
-        closed_form: use the exact closed forms where they exist (see the module table);
-            ``False`` sends every bounded obstacle through the descent.
+        closed_form: ``True`` (default): closed forms for half-spaces, spheres and capsules;
+            ``"all"``: for boxes too; ``False``: every bounded obstacle through the descent.
         pair_mask: (K, M) bool, False for pairs never to report as active (e.g. the robot's
             base column against the floor it stands on); can be overridden per update.
     """
@@ -576,7 +598,7 @@ class DistanceEstimator:
         project: bool = True,
         step_cap: float = 0.5,
         damping: float = 1e-9,
-        closed_form: bool = True,
+        closed_form: bool | str = True,
         pair_mask=None,
     ):
         obs = []
@@ -628,7 +650,11 @@ class DistanceEstimator:
             "step_cap": float(step_cap),
             "damping": float(damping),
         }
-        self.closed_form = bool(closed_form)
+        if closed_form not in (True, False, "all"):
+            raise ShapeError(
+                f"DistanceEstimator: closed_form must be True, False or 'all', got {closed_form!r}"
+            )
+        self.closed_form = closed_form
         self.pair_mask = self._check_mask(pair_mask)
         self._build()
         self._t_prev: float | None = None
@@ -653,7 +679,7 @@ class DistanceEstimator:
         if self.closed_form:
             if isinstance(shape, Sphere) or (isinstance(shape, Capsule) and shape.dim == 3):
                 return "capsule"
-            if isinstance(shape, Box):
+            if isinstance(shape, Box) and self.closed_form == "all":
                 return "box"
         return "descent"
 
@@ -670,7 +696,8 @@ class DistanceEstimator:
                 if method == "descent":
                     sub = piece._key() if isinstance(piece, Primitive) else ("composite", id(piece))
                     # smooth shapes (one piece) and R-function pieces step differently
-                    key = (method, piece._eval_pieces(np.zeros((1, 3)), 1)[0].shape[-1] == 1)
+                    smooth = self.params["step"] == "newton"
+                    key = (method, descent_pieces(piece, smooth) == 1)
                 cols.append((key, sub, m, piece))
         order, subs = [], []
         for key, sub, _, _ in cols:

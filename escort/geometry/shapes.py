@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from escort.errors import ShapeError
+from escort.geometry._fast import dot
 from escort.geometry.base import Shape, as_positive, register_shape
 from escort.geometry.pose import as_point, as_rotation
 from escort.geometry.rfunctions import r_combine
@@ -226,6 +227,41 @@ class Box(Primitive):
     @classmethod
     def _canonical(cls, key, arr, z, order):
         return r_combine(*cls._canonical_pieces(key, arr, z, order))
+
+    @classmethod
+    def _canonical_sdf(cls, key, arr, z, order):
+        """The box's exact signed distance (same boundary; C1 outside, one smooth piece): the
+        estimator's variable step measures boxes with it. Outside, its Hessian is that of the
+        distance to the nearest face, edge or corner: (D_A - u u^T) / d over the axes A the
+        point is beyond."""
+        dim = key[1]
+        q = np.abs(z) - arr["h"]
+        if dim == 2:
+            q[..., 2] = -np.inf  # z never binds (a prism)
+        qp = np.maximum(q, 0.0)
+        out = np.sqrt(dot(qp, qp))
+        qmax = np.maximum(np.maximum(q[..., 0], q[..., 1]), q[..., 2])
+        b = out + np.minimum(qmax, 0.0)
+        sgn = np.where(z >= 0.0, 1.0, -1.0)
+        if out.min() > 0.0:  # all outside
+            inv_out = 1.0 / out
+            g = qp * (sgn * inv_out[..., None])
+            H = None
+            if order >= 2:
+                H = _diag((q > 0.0) * inv_out[..., None], z.shape[:-1])
+                H -= g[..., :, None] * (g * inv_out[..., None])[..., None, :]
+            return b, g, H
+        outside = out > 0.0
+        inv_out = 1.0 / np.where(outside, out, 1.0)
+        face = q >= qmax[..., None]  # inside: the nearest face
+        g = np.where(outside[..., None], qp * inv_out[..., None], face) * sgn
+        H = None
+        if order >= 2:
+            u = g * outside[..., None]
+            H = _diag((q > 0.0) * inv_out[..., None], z.shape[:-1])
+            H -= u[..., :, None] * (u * inv_out[..., None])[..., None, :]
+            H *= outside[..., None, None]
+        return b, g, H
 
     def __repr__(self):
         return (

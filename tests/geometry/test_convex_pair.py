@@ -119,3 +119,17 @@ def test_validation():
         ConvexPairEstimator(Sphere([0, 0, 0], 1.0), Sphere([0, 0, 0], 1.0), step="fast")
     with pytest.raises(ShapeError, match="pose_a"):
         ConvexPairEstimator(Sphere([0, 0, 0], 1.0), Sphere([0, 0, 0], 1.0)).update(np.eye(3))
+
+
+def test_436_semi_axes_cover_a_link_with_half_its_length():
+    """(4.36): an ellipse centred on the link midpoint with semi-axis a (l + eps), a = 1 as in
+    figure 4.10, reaches l/2 + eps beyond each joint; the cover needs a semi-axis l/2 + eps
+    (docs/errata.md)."""
+    l, eps, b = 1.0, 0.05, 0.2
+    printed = Ellipsoid([l / 2, 0.0], [1.0 * (l + eps), b * (l + eps)])
+    meant = Ellipsoid([l / 2, 0.0], [l / 2 + eps, b * (l / 2 + eps)])
+    beyond = [-l / 2 - eps / 2, 0.0]  # past the base joint by half the link
+    assert printed.value(beyond) < 0.0  # covered: the printed ellipse is twice too long
+    assert meant.value(beyond) > 0.0
+    assert meant.value([0.0, 0.0]) < 0.0
+    assert meant.value([l, 0.0]) < 0.0

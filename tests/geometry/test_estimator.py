@@ -181,6 +181,18 @@ def test_tracks_an_obstacle_moving_at_1_m_per_s(shape, closed_form):
     assert np.median(errors) < 1e-5
 
 
+def test_boxes_in_closed_form_too(rng):
+    """``closed_form="all"``: boxes by the exact segment-box closed form, equal to coal."""
+    obstacles, seg, radii = _scene("box", rng)
+    est = DistanceEstimator(obstacles, len(seg), radii, rho0=10.0, closed_form="all")
+    assert est.method(0) == "box"
+    c = est.update(0.0, seg)  # exact at once: no iterations
+    ex = _oracle(obstacles, seg, radii)
+    clear = ex.distance > 1e-6
+    assert np.abs(c.distance - ex.distance)[clear].max() < 1e-9
+    assert DistanceEstimator(obstacles, 1, 0.0).method(0) == "descent"
+
+
 def test_composite_finds_the_right_piece(rng):
     """A non-convex union: the estimator measures each convex piece and keeps the closest,
     whatever piece its start was near; coal's minimum over the pieces is the reference."""
@@ -402,6 +414,7 @@ def test_closest_points_one_off_queries(rng):
         ({"iterations": 0}, "iterations"),
         ({"k1": -1.0}, "k1"),
         ({"pair_mask": np.ones((1, 1), bool)}, "pair_mask"),
+        ({"closed_form": "boxes"}, "closed_form"),
     ],
 )
 def test_validation(kwargs, match):

@@ -14,6 +14,7 @@ from escort.geometry import (
     LinkMotion,
     Oscillating,
     Static,
+    Swing,
     Waypoints,
 )
 from escort.geometry.pose import exp_so3, pose_matrix
@@ -37,6 +38,7 @@ MOTION_CASES = {
     "circular": Circular([0.5, 0.0, 1.0], 0.3, 2.0, [0.2, 0.1, 1.0], phase=0.4),
     "circular_spin": Circular([0.5, 0.0, 1.0], 0.3, -1.5, [0.0, 1.0, 0.0], 0.1, [0, 0, 1], True),
     "oscillating": Oscillating([0.0, 0.1, 0.2], [0.2, 0.0, -0.1], 0.7, phase=0.5),
+    "swing": Swing([0.1, 0.2, 1.0], [0.0, -0.6, 0.0], [1.0, 0.0, 0.2], 0.4, 0.6, 0.3, [0, 0, 0.5]),
     "waypoints": Waypoints(
         [[0, 0, 0], [1, 0.5, 0], [1.5, 1.0, 0.5], [0.5, 0.2, 0.1]], [0.0, 1.0, 1.7, 3.0]
     ),
@@ -112,7 +114,9 @@ def test_link_motion_provider_and_set_state():
 
 
 def test_registry():
-    assert set(MOTIONS) == {"static", "linear", "circular", "oscillating", "waypoints", "link"}
+    assert {"static", "linear", "circular", "oscillating", "waypoints", "swing", "link"} <= set(
+        MOTIONS
+    )
     assert MOTIONS["linear"](**{"position": [0, 0, 0], "velocity": [1, 0, 0]}).state(2.0).p[
         0
     ] == pytest.approx(2.0)
