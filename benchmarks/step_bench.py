@@ -1,13 +1,17 @@
-"""Control-step timings: escort's step beside the bare pinocchio calls it needs.
+"""Control-step timings: escort's step beside the floor of the calls it needs.
 
-For a scenario (default: 7.1, the follower mirroring a KR16 leader), prints a table and one
-JSON object (last line): microseconds per control step (median and p99 over the run; the
-step is both robots' kinematics, the leader's PD and acceleration, the objective and the
-follower's controller), the microseconds of the bare pinocchio calls one step needs,
-measured in the same run, their ratio, and the real-time factor of the whole loop
-(plants and logging included). Goals (issue 4): ratio <= 3, real-time factor >= 10.
+For each scenario (default: 7.1, the follower mirroring a KR16 leader, and the flagship 7.5,
+whole-robot avoidance of the room, two balls and the leader's links), prints a table and one
+JSON object per scenario: microseconds per control step (median and p99 over the run; the
+step is both robots' kinematics, the leader's PD and acceleration, the objective, the
+distances and the follower's controller with its avoidance terms), the floor measured in
+the same run -- the bare pinocchio calls one step needs plus, with obstacles, one coal
+distance query per (follower capsule, obstacle or leader capsule or self) pair -- their
+ratio, and the real-time factor of the whole loop (plants, exact clearance judge and
+logging included). Goals: 7.1 ratio <= 3 and real-time factor >= 10 (issue 4); flagship
+median <= 150 us, ratio <= 3, real-time factor >= 5 (issue 5).
 
-    .venv/bin/python benchmarks/step_bench.py [--scenario 7.1-no-obstacles] [--duration 5]
+    .venv/bin/python benchmarks/step_bench.py [--scenario NAME ...] [--duration 5]
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import json
 import platform
 import timeit
 
+import coal
 import numpy as np
 import pinocchio as pin
 from rich.console import Console
@@ -55,15 +60,32 @@ def bare_calls(robot, q, dq, *, dynamics: bool, gravity: bool, aba: bool):
     return calls
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="7.1-no-obstacles")
-    parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
-    parser.add_argument("--repeat", type=int, default=7)
-    args = parser.parse_args()
+def coal_queries(sim: Simulation):
+    """One coal distance query per pair the step measures (the distance part of the floor)."""
+    world = sim.world
+    if world is None:
+        return None, 0
+    caps = [coal.Capsule(float(r), 0.5) for r in sim.follower.capsule_radii]
+    others = [geom for _, geom, *_ in world.judge.pieces]
+    if world.Kl:
+        others += [coal.Capsule(float(r), 0.5) for r in world.leader_radii]
+    pairs = [(c, o) for c in caps for o in others]
+    pairs += [(caps[a], caps[b]) for a, b in world.self_pairs]
+    fns = [(coal.ComputeDistance(a, b), coal.Transform3s(), coal.Transform3s()) for a, b in pairs]
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
 
-    scenario = load_scenario(resolve_scenario(args.scenario)).with_overrides(duration=args.duration)
-    result = simulate(scenario)  # the whole loop: plants, logging, summary
+    def queries():
+        for fn, ta, tb in fns:
+            fn(ta, tb, req, res)
+
+    # coal's ComputeDistance keeps raw pointers to the geometries: keep them alive
+    queries.geometries = (caps, others)
+    return queries, len(pairs)
+
+
+def measure(name: str, duration: float, repeat: int) -> dict:
+    scenario = load_scenario(resolve_scenario(name)).with_overrides(duration=duration)
+    result = simulate(scenario)  # the whole loop: plants, judge, logging, summary
     steps_us = result.log["control_step_us"]
 
     sim = Simulation(scenario)
@@ -72,35 +94,49 @@ def main() -> None:
         parts.append(
             bare_calls(sim.leader_robot, sim.q_l, sim.dq_l, dynamics=False, gravity=True, aba=True)
         )
+    queries, n_pairs = coal_queries(sim)
+    if queries is not None:
+        parts.append(queries)
 
     def bare():
         for part in parts:
             part()
 
-    number = 2000
-    bare_us = (
-        float(np.median(timeit.repeat(bare, number=number, repeat=args.repeat))) / number * 1e6
-    )
-    results = {
+    number = 1000
+    floor_us = float(np.median(timeit.repeat(bare, number=number, repeat=repeat))) / number * 1e6
+    return {
+        "scenario": scenario.name,
+        "pairs": n_pairs,
         "control_step_median_us": float(np.median(steps_us)),
         "control_step_p99_us": float(np.percentile(steps_us, 99)),
-        "bare_pinocchio_per_step_us": bare_us,
-        "ratio_step_to_bare": float(np.median(steps_us)) / bare_us,
+        "floor_per_step_us": floor_us,
+        "ratio_step_to_floor": float(np.median(steps_us)) / floor_us,
         "real_time_factor": result.summary["real_time_factor"],
         "simulated_s": result.summary["duration_s"],
     }
-    table = Table(title=f"control step: {scenario.name} ({args.duration:g} s simulated)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--scenario", nargs="+", default=["7.1-no-obstacles", "7.5-moving-spheres-elbow-up"]
+    )
+    parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
+    parser.add_argument("--repeat", type=int, default=7)
+    args = parser.parse_args()
+    rows = [measure(name, args.duration, args.repeat) for name in args.scenario]
+    table = Table(title=f"control step ({args.duration:g} s simulated each)")
     table.add_column("quantity")
-    table.add_column("value", justify="right")
-    for key, value in results.items():
-        table.add_row(key, f"{value:.2f}")
+    for row in rows:
+        table.add_column(row["scenario"], justify="right")
+    for key in rows[0]:
+        if key != "scenario":
+            table.add_row(key, *(f"{row[key]:.2f}" for row in rows))
     Console().print(table)
-    meta = {
-        "scenario": scenario.name,
-        "python": platform.python_version(),
-        "pinocchio": pin.__version__,
-    }
-    print(json.dumps({**meta, **{k: round(v, 3) for k, v in results.items()}}))
+    meta = {"python": platform.python_version(), "pinocchio": pin.__version__}
+    for row in rows:
+        rounded = {k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}
+        print(json.dumps({**meta, **rounded}))
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import numpy as np
 
 from escort.control.avoidance import Contacts
 from escort.errors import EscortError, ScenarioError
-from escort.geometry import MOTIONS, SHAPES, DistanceEstimator, ExactDistance, Obstacle
+from escort.geometry import MOTIONS, SHAPES, DistanceEstimator, Obstacle
 from escort.geometry.exact import to_coal
 from escort.geometry.motion import LinkMotion
 from escort.geometry.shapes import Capsule
@@ -298,6 +298,128 @@ class ClearanceJudge:
 # ---- the world -------------------------------------------------------------------------------
 
 
+class CoalMeasure:
+    """The controller's distances through coal (``backend = "exact"``): every robot body
+    against every environment obstacle and leader capsule, exact, with witness points and
+    rates for the pairs within rho0 only (the per-pair cost of coal itself is a fraction of
+    a microsecond; reading witnesses back into Python is what costs, so only near pairs pay
+    it).
+    """
+
+    def __init__(self, world: World, follower: Robot, q0: np.ndarray, leader: Robot | None):
+        self.world = world
+        if world.whole_robot:
+            caps = follower.capsules(q0)
+            lengths = np.linalg.norm(caps[:, 1] - caps[:, 0], axis=1)
+        else:
+            lengths = np.zeros(1)
+        self.bodies = [
+            coal.Capsule(float(r), float(L)) for r, L in zip(world.radii, lengths, strict=True)
+        ]
+        self.body_tf = [coal.Transform3s() for _ in self.bodies]
+        self.pieces = []  # (column, geometry, R0, p0, obstacle, static)
+        for j, o in enumerate(world.environment):
+            try:
+                parts = to_coal(o.shape)
+            except EscortError as exc:
+                raise ScenarioError(
+                    f"obstacle {o.name!r}: backend 'exact' needs coal shapes: {exc}"
+                ) from exc
+            static = type(o.motion).__name__ == "Static"
+            for geom, R0, p0 in parts:
+                self.pieces.append(
+                    (j, geom, np.asarray(R0, float), np.asarray(p0, float), o, static)
+                )
+        self.piece_tf = [coal.Transform3s() for _ in self.pieces]
+        for tf, (_, _, R0, p0, o, static) in zip(self.piece_tf, self.pieces, strict=True):
+            if static:
+                st = o.state(0.0)
+                tf.setRotation(st.R @ R0)
+                tf.setTranslation(st.R @ p0 + st.p)
+        self.leader_geoms = []
+        if world.Kl:
+            lcaps = leader.capsules(leader.home)
+            self.leader_geoms = [
+                coal.Capsule(float(r), float(np.linalg.norm(c[1] - c[0])))
+                for c, r in zip(lcaps, world.leader_radii, strict=True)
+            ]
+        self.leader_tf = [coal.Transform3s() for _ in self.leader_geoms]
+        M = len(world.environment)
+        self.columns = [j for j, *_ in self.pieces] + [M + k for k in range(world.Kl)]
+        others = [g for _, g, *_ in self.pieces] + self.leader_geoms
+        mask = world._mask
+        self.fns = []
+        for k, body in enumerate(self.bodies):
+            row = []
+            for col, other in zip(self.columns, others, strict=True):
+                skip = mask is not None and col < M and not mask[k, col]
+                row.append(None if skip else coal.ComputeDistance(body, other))
+            self.fns.append(row)
+        self.req = coal.DistanceRequest()
+        self.req.enable_signed_distance = True
+        self.res = coal.DistanceResult()
+
+    def __call__(
+        self, t, seg, vel, kin_leader, distance, rate, normal, robot_point, obstacle_point
+    ):
+        """Fill the (K, M + Kl) arrays for the pairs within rho0 (others stay inf / zero)."""
+        world = self.world
+        rho0 = world.rho0
+        segs = seg.tolist()
+        for tf, (a, b) in zip(self.body_tf, segs, strict=True):
+            _place_capsule(tf, a, b)
+        states = {}
+        for tf, (j, _, R0, p0, o, static) in zip(self.piece_tf, self.pieces, strict=True):
+            if not static:
+                st = states[j] = o.state(t)
+                tf.setRotation(st.R @ R0)
+                tf.setTranslation(st.R @ p0 + st.p)
+        lsegs = lvel = None
+        if self.leader_geoms:
+            lsegs = kin_leader.capsules
+            lvel = kin_leader.capsule_velocities()
+            for tf, (a, b) in zip(self.leader_tf, lsegs.tolist(), strict=True):
+                _place_capsule(tf, a, b)
+        others_tf = self.piece_tf + self.leader_tf
+        M = len(world.environment)
+        req, res = self.req, self.res
+        near = []
+        for k, body_tf in enumerate(self.body_tf):
+            row = distance[k]
+            for fn, col, other in zip(self.fns[k], self.columns, others_tf, strict=True):
+                if fn is None:
+                    continue
+                d = fn(body_tf, other, req, res)
+                if d < row[col] and d <= rho0:
+                    row[col] = d
+                    p1, p2 = res.getNearestPoint1(), res.getNearestPoint2()
+                    near.append((k, col, p1, p2, -np.asarray(res.normal)))
+        for k, col, p1, p2, n in near:
+            gap = p1 - p2
+            length = float(np.linalg.norm(gap))
+            if distance[k, col] > 1e-9 and length > 1e-12:
+                n = gap / length
+            robot_point[k, col], obstacle_point[k, col], normal[k, col] = p1, p2, n
+            # rates: the robot point moves with its segment, the obstacle point with its body
+            a, b = seg[k]
+            u = b - a
+            uu = float(u @ u)
+            axis = p1 + world.radii[k] * n
+            s = min(1.0, max(0.0, float((axis - a) @ u) / uu)) if uu > 1e-24 else 0.0
+            v_robot = vel[k, 0] + s * (vel[k, 1] - vel[k, 0])
+            if col < M:
+                st = states.get(col)
+                v_obs = np.zeros(3) if st is None else st.v + np.cross(st.omega, p2 - st.p)
+            else:
+                c0, c1 = lsegs[col - M]
+                w = c1 - c0
+                ww = float(w @ w)
+                tt = min(1.0, max(0.0, float((p2 - c0) @ w) / ww)) if ww > 1e-24 else 0.0
+                lv = lvel[col - M]
+                v_obs = lv[0] + tt * (lv[1] - lv[0])
+            rate[k, col] = float((v_robot - v_obs) @ n)
+
+
 class MeasuredPairs(NamedTuple):
     """What the controller measured this step, for the log: robot bodies (Ke) x obstacles
     (M environment obstacles, then the Kl leader capsules when they are obstacles)."""
@@ -363,19 +485,21 @@ class World:
         self._mask = mask
         self.backend = backend
         self.measure = None
-        if self.environment:
-            if backend == "exact":
-                self.measure = ExactDistance(self.environment, rho0=rho0)
-            else:
-                self.measure = DistanceEstimator(
-                    self.environment, K, self.radii, rho0=rho0, pair_mask=mask, **(estimator or {})
-                )
+        if self.environment and backend != "exact":
+            self.measure = DistanceEstimator(
+                self.environment, K, self.radii, rho0=rho0, pair_mask=mask, **(estimator or {})
+            )
         self.self_pairs = np.array(
             follower.self_collision_pairs if (self_collision and whole_robot) else [], dtype=int
         ).reshape(-1, 2)
         self.Kl = len(self.leader_links.lengths) if self.leader_links is not None else 0
         self.leader_radii = self.leader_links.radii if self.leader_links is not None else None
         self._broad_phase_reaches(follower, q0_follower, leader)
+        self.coal = (
+            CoalMeasure(self, follower, q0_follower, leader)
+            if backend == "exact" and (self.environment or self.Kl)
+            else None
+        )
         leader_for_judge = leader if (leader is not None and judge_leader) else None
         self.judge = ClearanceJudge(
             follower,
@@ -415,11 +539,10 @@ class World:
         normal = np.zeros((K, P, 3))
         robot_point = np.zeros((K, P, 3))
         obstacle_point = np.zeros((K, P, 3))
-        if self.measure is not None:
-            if self.backend == "exact":
-                g = self.measure.update(t, seg, vel, radii=self.radii, pair_mask=self._mask)
-            else:
-                g = self.measure.update(t, seg, vel)
+        if self.coal is not None:
+            self.coal(t, seg, vel, kin_leader, distance, rate, normal, robot_point, obstacle_point)
+        elif self.measure is not None:
+            g = self.measure.update(t, seg, vel)
             distance[:, :M] = np.where(g.active | (g.distance <= self.rho0), g.distance, np.inf)
             if self._mask is not None:
                 distance[:, :M][~self._mask] = np.inf
@@ -428,9 +551,19 @@ class World:
             robot_point[:, :M] = g.robot_surface_point()
             obstacle_point[:, :M] = g.obstacle_point
         self_parts = None
-        if self.Kl or len(self.self_pairs):
+        leader_here = self.Kl and self.coal is None  # coal measured the leader already
+        if leader_here or len(self.self_pairs):
             self_parts = self._capsule_pairs(
-                seg, vel, kin, kin_leader, distance, rate, normal, robot_point, obstacle_point
+                seg,
+                vel,
+                kin,
+                kin_leader,
+                distance,
+                rate,
+                normal,
+                robot_point,
+                obstacle_point,
+                leader=bool(leader_here),
             )
         active = distance <= self.rho0
         self.last = MeasuredPairs(distance, robot_point, obstacle_point, active)
@@ -449,14 +582,24 @@ class World:
         return Contacts(*(np.concatenate(p) for p in zip(contacts, self_parts, strict=True)))
 
     def _capsule_pairs(
-        self, seg, vel, kin, kin_leader, distance, rate, normal, robot_point, obstacle_point
+        self,
+        seg,
+        vel,
+        kin,
+        kin_leader,
+        distance,
+        rate,
+        normal,
+        robot_point,
+        obstacle_point,
+        leader: bool = True,
     ):
         """Leader capsules (into the measured columns) and self pairs (returned as contacts).
 
         A bounding-sphere broad phase picks the pairs that can be within rho0; those get the
         exact closed-form segment-segment solution, all in one vectorized call.
         """
-        M, Kl = len(self.environment), self.Kl
+        M, Kl = len(self.environment), (self.Kl if leader else 0)
         pairs_a, pairs_b = [], []  # robot body index, column among the "other" segments
         centers = seg.sum(axis=1)  # twice the centers: the reaches below are doubled too
         if Kl:

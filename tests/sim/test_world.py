@@ -115,3 +115,23 @@ def test_self_contacts_come_in_opposite_pairs():
     np.testing.assert_allclose(contacts.distance[:n], contacts.distance[n:])
     for a, b in zip(contacts.capsule[:n], contacts.capsule[n:], strict=True):
         assert (int(a), int(b)) in robot.self_collision_pairs
+
+
+def test_exact_backend_measures_what_the_estimator_measures():
+    """backend = "exact" (coal) and the estimator's closed forms agree on the flagship's
+    spheres, walls and leader capsules (and so do the runs that use them)."""
+    from escort.sim.runner import Simulation
+
+    path = SCENARIO_ROOT / "thesis" / "7.5-moving-spheres-elbow-up.toml"
+    text = path.read_text().replace("whole_robot = true", 'whole_robot = true\nbackend = "exact"')
+    exact = Simulation(load_scenario(path, text=text))
+    estimated = Simulation(load_scenario(path))
+    for k in range(0, 2500, 5):
+        a, b = exact.step(k), estimated.step(k)
+        ga, gb = exact.world.last, estimated.world.last
+        np.testing.assert_array_equal(ga.active, gb.active)
+        np.testing.assert_allclose(ga.distance[ga.active], gb.distance[gb.active], atol=1e-9)
+        np.testing.assert_allclose(ga.robot_point[ga.active], gb.robot_point[gb.active], atol=1e-6)
+        np.testing.assert_allclose(a.tau, b.tau, rtol=1e-6, atol=1e-6)
+        exact.advance(a.tau, a.lead)
+        estimated.advance(a.tau, a.lead)  # same state for both
