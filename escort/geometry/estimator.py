@@ -754,6 +754,8 @@ class DistanceEstimator:
                 self._R[m], self._p[m] = st.R, st.p
         self._trivial_frames = bool(np.all(self._R0 == np.eye(3)) and not np.any(self._c0))
         self._frames_t: float | None = None
+        self._last_state = [None] * self.M
+        self._spin = False
         self._refresh_columns()
 
     def reset(self) -> None:
@@ -761,6 +763,7 @@ class DistanceEstimator:
         for b in self.batches:
             b.reset()
         self._t_prev = None
+        self._frames_t = None
 
     # ------------------------------------------------------------------ obstacle frames
     def _refresh_columns(self):
@@ -777,12 +780,24 @@ class DistanceEstimator:
     def _update_frames(self, t: float) -> bool:
         """Obstacle states at t; returns whether any obstacle spins (for the velocities)."""
         if self._frames_t != t:
+            last = self._last_state
             for m in self._moving:
                 st = self.obstacles[m].motion.state(t)
-                self._R[m], self._p[m], self._v[m], self._w[m] = st.R, st.p, st.v, st.omega
+                prev = last[m]
+                # Motions hand back the same array objects for what does not change (a
+                # constant rotation, a zero spin): copy only what did.
+                if prev is None or st.R is not prev.R:
+                    self._R[m] = st.R
+                self._p[m] = st.p
+                if prev is None or st.v is not prev.v:
+                    self._v[m] = st.v
+                if prev is None or st.omega is not prev.omega:
+                    self._w[m] = st.omega
+                last[m] = st
             self._refresh_columns()
             self._frames_t = t
-        return bool(self._w.any())
+            self._spin = bool(self._w.any())
+        return self._spin
 
     # ------------------------------------------------------------------ the step
     def update(
@@ -854,14 +869,11 @@ class DistanceEstimator:
             if spin:
                 r = Q - self._p
                 w = self._w
-                vo = vo + np.stack(
-                    [
-                        w[:, 1] * r[..., 2] - w[:, 2] * r[..., 1],
-                        w[:, 2] * r[..., 0] - w[:, 0] * r[..., 2],
-                        w[:, 0] * r[..., 1] - w[:, 1] * r[..., 0],
-                    ],
-                    axis=-1,
-                )
+                wxr = np.empty(r.shape)
+                wxr[..., 0] = w[:, 1] * r[..., 2] - w[:, 2] * r[..., 1]
+                wxr[..., 1] = w[:, 2] * r[..., 0] - w[:, 0] * r[..., 2]
+                wxr[..., 2] = w[:, 0] * r[..., 1] - w[:, 1] * r[..., 0]
+                vo = vo + wxr
             rel = -vo if rel is None else rel - vo
         d_dot = np.zeros((K, self.M)) if rel is None else dot(rel, N)
         active = dist <= self.rho0

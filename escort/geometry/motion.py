@@ -111,7 +111,12 @@ def _static_state(R, p) -> MotionState:
 
 
 class Motion(ABC):
-    """Where a shape frame is at time t: :meth:`state` (pose, twist, acceleration)."""
+    """Where a shape frame is at time t: :meth:`state` (pose, twist, acceleration).
+
+    :meth:`state` returns new arrays for what changes with t and may return the same array
+    objects for what does not (a constant rotation, a zero spin): the distance estimator
+    copies an array only when it is not the one it saw last. Never modify them in place.
+    """
 
     kind: ClassVar[str] = "motion"
     #: False when the state never changes (the estimator then caches it).

@@ -140,7 +140,7 @@ class Sphere(Primitive):
     def _canonical(cls, key, arr, z, order):
         w = arr["w"]
         g = 2.0 * w * z
-        b = 0.5 * np.einsum("...i,...i->...", g, z) - arr["r2"]
+        b = 0.5 * dot(g, z) - arr["r2"]
         h = np.broadcast_to(arr["H"], (*z.shape, 3)) if order >= 2 else None
         return b, g, h
 
@@ -170,7 +170,7 @@ class Ellipsoid(Primitive):
     @classmethod
     def _canonical(cls, key, arr, z, order):
         g = 2.0 * arr["inv_a2"] * z
-        b = 0.5 * np.einsum("...i,...i->...", g, z) - 1.0
+        b = 0.5 * dot(g, z) - 1.0
         h = np.broadcast_to(arr["H"], (*z.shape, 3)) if order >= 2 else None
         return b, g, h
 

@@ -444,3 +444,19 @@ def test_ellipsoid_against_an_independent_reference(rng):
     clear = ref > 1e-6
     assert clear.sum() > 200
     assert res.distance[clear] == pytest.approx(ref[clear], abs=1e-9)
+
+
+@pytest.mark.parametrize("step", ["newton", "sliding"])
+def test_sub_steps_and_reset(step):
+    shape = Ellipsoid([0, 0, 0], [0.3, 0.2, 0.25], [0.2, 0.1, 0.3])
+    seg = np.array([[[0.6, -0.3, 0.1], [0.5, 0.4, 0.3]]])
+    d_true = closest_points(shape, seg[:, 0], seg[:, 1]).distance[0]
+    one = DistanceEstimator([shape], 1, rho0=5.0, step=step)
+    three = DistanceEstimator([shape], 1, rho0=5.0, step=step, iterations=3)
+    for _ in range(4):
+        d1 = one.update(0.0, seg, dt=1e-3).distance[0, 0]
+        d3 = three.update(0.0, seg, dt=1e-3).distance[0, 0]
+    assert abs(d3 - d_true) <= abs(d1 - d_true) + 1e-12
+    three.reset()
+    assert three.batches[0].psi is None
+    assert np.isfinite(three.update(0.0, seg).distance).all()
