@@ -192,6 +192,31 @@ class Measure(NamedTuple):
     aux: tuple
 
 
+def _projection_step(b, g, gg, inv_gn, H, n, cap, level):
+    """The move of psi onto the level set at signed distance ``level`` along -grad beta.
+
+    First order it is Newton's -beta grad / |grad|^2. With the Hessian it takes the root of
+    the quadratic model beta - tau |g|^2 + tau^2 g.Hg / 2 along the line (exact for spheres
+    and ellipsoids): far from a thin ellipsoid the first-order step overshoots through it and
+    the projection would never settle. Without a root (a point far outside, the line passes
+    by) it goes to the model's minimum along the line. Capped at ``cap``.
+    """
+    target = b - level / inv_gn  # beta at the offset, first order
+    if H is None:
+        tau = target / np.maximum(gg, TINY_GRADIENT**2)
+    else:
+        c = np.maximum(dot(g, matvec(H, g)), 0.0)
+        disc = gg * gg - 2.0 * target * c
+        root = disc >= 0.0
+        tau = np.where(
+            root,
+            2.0 * target / (gg + np.sqrt(np.where(root, disc, 0.0)) + 1e-300),
+            gg / (c + 1e-300),
+        )
+    length = tau / inv_gn  # signed length along n
+    return -(np.minimum(1.0, cap / (np.abs(length) + 1e-300)) * length)[..., None] * n
+
+
 def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
     """The K1 half of a step: Newton projection of psi onto the (active pieces') boundary.
     It does not depend on the segment, so the projection of a step serves the next too.
@@ -210,8 +235,8 @@ def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
         n = g * inv_gn[..., None]
         off = b[..., 0] * inv_gn  # first-order signed distance to the boundary
         if project:
-            step = off - level
-            psi = psi - (np.minimum(1.0, cap / (np.abs(step) + 1e-300)) * step)[..., None] * n
+            psi = psi + _projection_step(b[..., 0], g, gg, inv_gn, None if H is None
+                                         else H[..., 0, :, :], n, cap, level)  # fmt: skip
         aux = (g, inv_gn)
     else:
         gn2 = dot(G, G)
@@ -231,12 +256,12 @@ def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
                 g = np.sum(G * W[..., None], axis=-2)
                 b1 = np.sum(b * W, axis=-1)
                 H1 = None if H is None else np.sum(H * W[..., None, None], axis=-3)
-            inv_gn = 1.0 / np.sqrt(np.maximum(dot(g, g), TINY_GRADIENT**2))
+            gg = dot(g, g)
+            inv_gn = 1.0 / np.sqrt(np.maximum(gg, TINY_GRADIENT**2))
             n = g * inv_gn[..., None]
             off = b1 * inv_gn
             if project:
-                step = off - level
-                psi = psi - (np.minimum(1.0, cap / (np.abs(step) + 1e-300)) * step)[..., None] * n
+                psi = psi + _projection_step(b1, g, gg, inv_gn, H1, n, cap, level)
             return Projection(psi, n, off, ("one", g, inv_gn, H1, W))
         Gw = G * W[..., None]
         inv_gn = 1.0 / np.sqrt(np.maximum(gn2, TINY_GRADIENT**2))

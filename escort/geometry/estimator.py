@@ -339,7 +339,9 @@ class _Descent(_Batch):
         self.rb = np.where(finite, rb, 0.0)
         self.bounded = finite
         self.cap = params["step_cap"] * self.size
-        self.level = 1e-8 * self.size  # the offset the slide runs on (descent.measure)
+        # The offset the slide runs on (descent.measure). Larger levels (rounding edges and
+        # corners) were tried and left 1e-6..5e-5 m cycles at boxes' rims; keep it negligible.
+        self.level = 1e-8 * self.size
         self.p = params
         self.order = 2 if params["step"] == "newton" else 1
         self.convex = all(s.convex for s in shapes)
@@ -427,11 +429,11 @@ class _Descent(_Batch):
             self.fresh[:] = False
         psi, pieces, cap = self.psi, self.cache, self.cap
         newton = prm["step"] == "newton"
-        lev = self.level if self.n_pieces == 1 else 0.0
+        lev = self.level if self.n_pieces == 1 else 0.0  # (K, Mg) or (Mg,)
         for _ in range(prm["iterations"] - 1):
             if newton:
                 m = descent.measure(psi, pieces, A, U, inv_uu, cap, level=lev)
-                psi = m.psi_p + self._slide(m, pieces, psi, U, inv_uu)
+                psi = m.psi_p + self._slide(m, pieces, psi, U, inv_uu, lev)
             else:
                 psi = descent.sliding_step(
                     psi, pieces, A, U, inv_uu, ctx.dt / prm["iterations"], prm["k1"], prm["k2"]
@@ -440,7 +442,7 @@ class _Descent(_Batch):
         # Measure (project psi, find its segment point), then slide for the next step.
         m = descent.measure(psi, pieces, A, U, inv_uu, cap, prm["project"] or newton, lev)
         if newton:
-            psi_next = m.psi_p + self._slide(m, pieces, psi, U, inv_uu)
+            psi_next = m.psi_p + self._slide(m, pieces, psi, U, inv_uu, lev)
         else:
             psi_next = descent.sliding_step(
                 psi, pieces, A, U, inv_uu, ctx.dt / prm["iterations"], prm["k1"], prm["k2"]
@@ -452,8 +454,8 @@ class _Descent(_Batch):
         dF = np.sqrt(dot(F, F))
         N = F / (dF + 1e-300)[..., None]
         if newton and self.n_pieces == 1:  # along F: exact for a signed-distance offset
-            psi_r = psi_r - self.level[..., None] * N
-            dF = dF + self.level
+            psi_r = psi_r - lev[..., None] * N
+            dF = dF + lev
         inside = atP[0].max(axis=-1) < 0.0 if atP[0].shape[-1] > 1 else atP[0][..., 0] < 0.0
         dist_axis = dF
         touch = inside | (dF <= 1e-9 + 3.0 * lev)  # (on the offset: within its thickness)
@@ -465,14 +467,14 @@ class _Descent(_Batch):
             s, psi_r, N, dist_axis = self._penetration(A, U, s, psi_r, N, dist_axis, touch)
         # psi on the far side of a convex piece (an unstable equilibrium): start again.
         if (dot(m.n, F) < -0.5 * dF).any():
-            self.fresh |= descent.far_side(pieces, F, 0.05 * self.cap) & ~inside
+            self.fresh |= descent.far_side(pieces, F, 0.05 * self.cap) & ~touch
         dist = dist_axis - ctx.r[:, None]
         self._near_prev = bool(dist.min() < ctx.rho0 - 0.05)
         Q = _matvec(R, psi_r) + p
         Pw = ctx.a[:, None, :] + s[..., None] * ctx.u[:, None, :]
         self._write(ctx, dist, s, Pw, Q, _matvec(R, N))
 
-    def _slide(self, m, pieces, psi, U, inv_uu):
+    def _slide(self, m, pieces, psi, U, inv_uu, lev):
         """The Newton slide within a per-pair trust radius. The radius halves when the last
         step left the boundary outwards by more than a quarter of its length (the surface
         curves away within the step: a thin ellipsoid; a step that went inwards crossed an
@@ -480,9 +482,10 @@ class _Descent(_Batch):
         e.g. across a capsule's cylinder-to-hemisphere seam), and doubles back up to the cap
         when the step used at least half of it and stayed within 5 % of the surface."""
         tl = self._t_len
-        grow = (np.abs(m.off) < 0.05 * tl) & (tl >= 0.5 * self._delta)  # stepped to the rim
+        dev = m.off - lev  # how far the last step left the offset surface
+        grow = (np.abs(dev) < 0.05 * tl) & (tl >= 0.5 * self._delta)  # stepped to the rim
         delta = np.where(
-            m.off > np.maximum(0.25 * tl, 1e-9),  # tl is inf right after a start
+            dev > np.maximum(0.25 * tl, 1e-9),  # tl is inf right after a start
             np.minimum(self._delta, 0.5 * tl),
             np.where(grow, np.minimum(2.0 * self._delta, self.cap), self._delta),
         )
