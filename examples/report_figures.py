@@ -3,10 +3,9 @@
     .venv/bin/python examples/report_figures.py [--out runs/figures]
 
 The shapes come from escort.geometry (R-function composites exactly as in section 4.1);
-the scalar system of section 6.6.2 is integrated here with numpy: e'' = -kp e - kd e' + F
-with a static obstacle at x = 1 and a constant reference beyond it, for the distance
-repulsion (5.1) and the time-to-collision repulsion (5.4). The figures are drawn by
-escort.viz.figures and written as PNG and SVG.
+the scalar system of section 6.6.2, e'' = -kp e - kd e' + F with a static obstacle at x = 1
+and a constant reference beyond it, uses escort's distance (5.1) and time-to-collision
+(5.4) fields. The figures are drawn by escort.viz.figures and written as PNG and SVG.
 """
 
 from __future__ import annotations
@@ -16,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from escort.control.repulsion import DistanceField, TimeToCollisionField
 from escort.geometry import Box, Sphere, Superellipse, Union
+from escort.sim.reproduce import simulate_1d
 from escort.viz.figures import (
     implicit_contour_figure,
     implicit_surface_figure,
@@ -37,37 +38,20 @@ def strange_cross():
 def scalar_responses(t_end: float = 6.0, dt: float = 1e-4):
     """x(t) of x'' = -kp (x - x_d) - kd x' + F for the repulsions (5.1) and (5.4).
 
-    Obstacle at x = 1 (distance d = 1 - x), reference x_d = 1.5 behind it, start at rest at 0.
+    Obstacle at x = 1, reference x_d = 1.5 behind it, start at rest at 0: the scalar system
+    of section 6.6.2, integrated by :func:`escort.sim.reproduce.simulate_1d` with the fields
+    of :mod:`escort.control.repulsion` (which puts the wall at 0; shifted here).
     """
-    kp, kd, x_d = 4.0, 3.0, 1.5
-    eta_d, rho0 = 0.02, 0.5  # (5.1): eta (1/d - 1/rho0) / d^2 for d <= rho0
-    eta_t, t0 = 0.5, 1.0  # (5.4): eta (1/Tc - 1/T0) / Tc^2 for 0 < Tc = d / x' <= T0
-
-    def distance(x, v):
-        d = max(1.0 - x, 1e-6)
-        return -eta_d * (1 / d - 1 / rho0) / d**2 if d <= rho0 else 0.0
-
-    def time_to_collision(x, v):
-        d = max(1.0 - x, 1e-6)
-        if v <= 0:
-            return 0.0
-        tc = d / v
-        return -eta_t * (1 / tc - 1 / t0) / tc**2 if tc <= t0 else 0.0
-
-    t = np.arange(0.0, t_end, dt)
+    kp, kd, wall, x_d = 4.0, 3.0, 1.0, 1.5
+    fields = {
+        "distance repulsion (5.1)": DistanceField(eta=0.02, rho0=0.5),
+        "time-to-collision repulsion (5.4)": TimeToCollisionField(eta=0.5, t0=1.0),
+    }
     out = {}
-    for label, force in (
-        ("distance repulsion (5.1)", distance),
-        ("time-to-collision repulsion (5.4)", time_to_collision),
-    ):
-        x, v = 0.0, 0.0
-        xs = np.empty_like(t)
-        for i in range(len(t)):
-            xs[i] = x
-            a = -kp * (x - x_d) - kd * v + force(x, v)
-            v += a * dt  # semi-implicit Euler: stable for the stiff repulsion at this step
-            x = min(x + v * dt, 1.0 - 1e-6)
-        out[label] = xs
+    t = None
+    for label, field in fields.items():
+        t, x, _ = simulate_1d(field, kp, kd, gap=x_d - wall, dt=dt, T=t_end, x0=-wall)
+        out[label] = x + wall
     return t, out, x_d
 
 

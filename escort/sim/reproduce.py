@@ -277,6 +277,14 @@ def claim_662() -> list[Finding]:
             abs(-x[-1] - root) < 1e-4,
         ),
         Finding(
+            "6.6.2 (figure 6.5)",
+            "in the scalar system the TTC field approaches without the distance field's "
+            "oscillation",
+            f"reversals of x(t) by more than 1 mm: distance {reversals(x, 1e-3)}, "
+            f"TTC {reversals(xt, 1e-3)}",
+            reversals(xt, 1e-3) < reversals(x, 1e-3),
+        ),
+        Finding(
             "6.6.2",
             "the TTC field approaches the wall with d_dot -> 0, never crossing",
             f"after 8 s: {(-xt[-1]) * 1e3:.3f} mm from the wall at {abs(vt[-1]) * 1e3:.3f} mm/s; "
