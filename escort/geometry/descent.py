@@ -65,6 +65,9 @@ __all__ = [
 _EX = np.array([1.0, 0.0, 0.0])
 _EY = np.array([0.0, 1.0, 0.0])
 _I3 = np.eye(3)
+# cos of the angle between F and the normal beyond which psi is on the far side (150 deg): wider
+# angles would also catch the back of a thin shape's rim next to the closest point.
+FAR_COS = 0.866
 #: Pieces whose first-order signed distance is above -ACTIVE_TOL [m] are active.
 ACTIVE_TOL = 1e-8
 
@@ -177,6 +180,7 @@ class Projection(NamedTuple):
     n: np.ndarray  # (..., 3) unit outward normal at psi (zero where grad Z vanishes)
     off: np.ndarray  # (...,) first-order signed distance of psi from the boundary [m]
     aux: tuple
+    landed: np.ndarray | None = None  # (...,) bool: the projection reached the boundary
 
 
 class Measure(NamedTuple):
@@ -190,6 +194,7 @@ class Measure(NamedTuple):
     n: np.ndarray  # (..., 3) unit outward normal at psi (zero where grad Z vanishes)
     off: np.ndarray  # (...,) first-order signed distance of psi from the boundary [m]
     aux: tuple
+    landed: np.ndarray | None = None  # (...,) bool: the projection reached the boundary
 
 
 def _projection_step(b, g, gg, inv_gn, H, n, cap, level):
@@ -199,9 +204,12 @@ def _projection_step(b, g, gg, inv_gn, H, n, cap, level):
     the quadratic model beta - tau |g|^2 + tau^2 g.Hg / 2 along the line (exact for spheres
     and ellipsoids): far from a thin ellipsoid the first-order step overshoots through it and
     the projection would never settle. Without a root (a point far outside, the line passes
-    by) it goes to the model's minimum along the line. Capped at ``cap``.
+    by) it goes to the model's minimum along the line. Capped at ``cap``. Returns the move
+    and whether it landed (a root within the cap): where it did not, psi is still off the
+    boundary and the slide waits for the next projection (from a new gradient direction).
     """
     target = b - level / inv_gn  # beta at the offset, first order
+    root = True
     if H is None:
         tau = target / np.maximum(gg, TINY_GRADIENT**2)
     else:
@@ -214,7 +222,37 @@ def _projection_step(b, g, gg, inv_gn, H, n, cap, level):
             gg / (c + 1e-300),
         )
     length = tau / inv_gn  # signed length along n
-    return -(np.minimum(1.0, cap / (np.abs(length) + 1e-300)) * length)[..., None] * n
+    ratio = cap / (np.abs(length) + 1e-300)
+    step = -(np.minimum(1.0, ratio) * length)[..., None] * n
+    if H is not None and not np.all(root):
+        # Still not landed: the slide needs the normal at the projected point, next step.
+        miss = ~np.broadcast_to(root, b.shape)
+        step = np.array(step)
+        cap_m = np.broadcast_to(cap, b.shape)[miss]
+        step[miss] = _curved_projection(target[miss], g[miss], H[miss], cap_m)
+    return step, root & (ratio >= 1.0)
+
+
+def _curved_projection(target, g, H, cap, iterations=12):
+    """The closest point of the quadratic model's zero set where the line along -grad misses
+    it (a point beside a thin ellipsoid): delta = -nu (I + nu H)^-1 g with the multiplier nu
+    solving the secular equation f(nu) = target - sum gt^2 nu (1 + nu w / 2) / (1 + nu w)^2 = 0
+    in the eigenbasis (w, V) of H (convexified). f decreases and is convex, so Newton from
+    nu = 0 climbs to the root without overshoot (or, without a root, towards the model's
+    minimum). Exact for ellipsoids and spheres. Rows are the (few) missed pairs; returns the
+    capped step."""
+    w, V = np.linalg.eigh(H)
+    w = np.maximum(w, 0.0)
+    gt = np.einsum("...ji,...j->...i", V, g)
+    gt2 = gt * gt
+    nu = np.zeros_like(target)
+    for _ in range(iterations):
+        u = 1.0 + nu[..., None] * w
+        f = target - np.sum(gt2 * nu[..., None] * (1.0 + 0.5 * nu[..., None] * w) / u**2, -1)
+        df = np.sum(gt2 / u**3, axis=-1)  # -f'
+        nu = nu + f / np.maximum(df, 1e-300)
+    delta = matvec(V, -nu[..., None] * gt / (1.0 + nu[..., None] * w))
+    return _capped(delta, cap)
 
 
 def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
@@ -234,9 +272,11 @@ def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
         inv_gn = 1.0 / np.sqrt(np.maximum(gg, TINY_GRADIENT**2))
         n = g * inv_gn[..., None]
         off = b[..., 0] * inv_gn  # first-order signed distance to the boundary
+        landed = None
         if project:
-            psi = psi + _projection_step(b[..., 0], g, gg, inv_gn, None if H is None
-                                         else H[..., 0, :, :], n, cap, level)  # fmt: skip
+            step, landed = _projection_step(b[..., 0], g, gg, inv_gn, None if H is None
+                                            else H[..., 0, :, :], n, cap, level)  # fmt: skip
+            psi = psi + step
         aux = (g, inv_gn)
     else:
         gn2 = dot(G, G)
@@ -260,9 +300,11 @@ def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
             inv_gn = 1.0 / np.sqrt(np.maximum(gg, TINY_GRADIENT**2))
             n = g * inv_gn[..., None]
             off = b1 * inv_gn
+            landed = None
             if project:
-                psi = psi + _projection_step(b1, g, gg, inv_gn, H1, n, cap, level)
-            return Projection(psi, n, off, ("one", g, inv_gn, H1, W))
+                step, landed = _projection_step(b1, g, gg, inv_gn, H1, n, cap, level)
+                psi = psi + step
+            return Projection(psi, n, off, ("one", g, inv_gn, H1, W), landed)
         Gw = G * W[..., None]
         inv_gn = 1.0 / np.sqrt(np.maximum(gn2, TINY_GRADIENT**2))
         off = _max_last(np.where(W, b * inv_gn, -np.inf))
@@ -273,13 +315,14 @@ def project(psi, pieces, cap, project: bool = True, level=0.0) -> Projection:
         nsum = np.sum(Gw * inv_gn[..., None], axis=-2)
         n = nsum / np.sqrt(np.maximum(dot(nsum, nsum), 1e-300))[..., None]
         aux = (W, top, Gw)
-    return Projection(psi, n, off, aux)
+        landed = None
+    return Projection(psi, n, off, aux, landed)
 
 
 def at_segment(pr: Projection, A, U, inv_uu) -> Measure:
     """The segment point (4.12) of a projected psi and the distance vector F (4.13)."""
     s_raw, s, P = segment_point(pr.psi_p, A, U, inv_uu)
-    return Measure(pr.psi_p, s_raw, s, P, P - pr.psi_p, pr.n, pr.off, pr.aux)
+    return Measure(pr.psi_p, s_raw, s, P, P - pr.psi_p, pr.n, pr.off, pr.aux, pr.landed)
 
 
 def measure(psi, pieces, A, U, inv_uu, cap, project_: bool = True, level=0.0) -> Measure:
@@ -296,7 +339,17 @@ def _solve(Hs, rhs):
 
 def newton_slide(m: Measure, pieces, psi, U, inv_uu, cap, mu=1e-9, convex=True):
     """The K2 half of a ``"newton"`` step: the capped Riemannian Newton step t (module
-    docstring) from ``m.psi_p`` along the boundary; ``psi`` is the point before projection."""
+    docstring) from ``m.psi_p`` along the boundary; ``psi`` is the point before projection.
+    Zero where the projection did not land on the boundary (``m.landed``): the slide's model
+    holds on the boundary only, and off it (a point beside a thin ellipsoid's rim, projected
+    along a gradient that passes it by) it would walk away from the shape."""
+    t = _newton_slide(m, pieces, psi, U, inv_uu, cap, mu, convex)
+    if m.landed is not None and not np.all(m.landed):
+        t = t * m.landed[..., None]
+    return t
+
+
+def _newton_slide(m: Measure, pieces, psi, U, inv_uu, cap, mu, convex):
     b, G, H = pieces
     F = m.F
     w = ((m.s_raw > 0.0) & (m.s_raw < 1.0)) * inv_uu
@@ -383,7 +436,7 @@ def sliding_step(psi, pieces, A, U, inv_uu, h, k1, k2):
 
 def far_side(pieces, F, settle):
     """True where psi sits on the far side of the shape from the segment: psi is on the
-    boundary (within ``settle`` [m], first order) and F makes an angle of more than 120 degrees
+    boundary (within ``settle`` [m], first order) and F makes an angle of more than 150 degrees
     with the normal of every active piece (the unstable equilibrium of section 4.3.1 and its
     neighbourhood). The estimator restarts such pairs."""
     b, G, _ = pieces
@@ -391,11 +444,11 @@ def far_side(pieces, F, settle):
     if b.shape[-1] == 1:
         g = G[..., 0, :]
         gn = np.sqrt(_dot(g, g))
-        return (np.abs(b[..., 0]) <= settle * gn) & (_dot(g, F) < -0.5 * gn * fn)
+        return (np.abs(b[..., 0]) <= settle * gn) & (_dot(g, F) < -FAR_COS * gn * fn)
     W, _ = _working_set(b, G)
     gn = np.sqrt(dot(G, G))
     on = np.all((np.abs(b) <= settle[..., None] * gn) | ~W, axis=-1)
-    behind = dot(G, F[..., None, :]) < -0.5 * gn * fn[..., None]
+    behind = dot(G, F[..., None, :]) < -FAR_COS * gn * fn[..., None]
     return on & np.all(behind | ~W, axis=-1) & np.any(W, axis=-1)
 
 

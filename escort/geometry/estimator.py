@@ -465,9 +465,11 @@ class _Descent(_Batch):
             N = np.where((dF > 1e-12)[..., None] & ~inside[..., None], N, m.n)
             N = np.where((dot(N, N) > 0.5)[..., None], N, descent._EX)
             s, psi_r, N, dist_axis = self._penetration(A, U, s, psi_r, N, dist_axis, touch)
-        # psi on the far side of a convex piece (an unstable equilibrium): start again.
-        if (dot(m.n, F) < -0.5 * dF).any():
-            self.fresh |= descent.far_side(pieces, F, 0.05 * self.cap) & ~touch
+        # psi on the far side of a convex piece (an unstable equilibrium): start again. Not
+        # where the projection did not land (F is then measured from off the boundary).
+        if (dot(m.n, F) < -descent.FAR_COS * dF).any():
+            far = descent.far_side(pieces, F, 0.05 * self.cap) & ~touch
+            self.fresh |= far if m.landed is None else far & m.landed
         dist = dist_axis - ctx.r[:, None]
         self._near_prev = bool(dist.min() < ctx.rho0 - 0.05)
         Q = _matvec(R, psi_r) + p
@@ -480,10 +482,12 @@ class _Descent(_Batch):
         curves away within the step: a thin ellipsoid; a step that went inwards crossed an
         edge and is the projection's business) or reversed the step before it (an overshoot,
         e.g. across a capsule's cylinder-to-hemisphere seam), and doubles back up to the cap
-        when the step used at least half of it and stayed within 5 % of the surface."""
+        when the step used at least half of it and stayed within 5 % of the surface. A pair
+        whose projection did not land does not slide (descent.newton_slide); tl = inf then
+        makes the next step's checks neutral."""
         tl = self._t_len
         dev = m.off - lev  # how far the last step left the offset surface
-        grow = (np.abs(dev) < 0.05 * tl) & (tl >= 0.5 * self._delta)  # stepped to the rim
+        grow = (np.abs(dev) < 0.05 * tl) & (tl >= 0.5 * self._delta) & np.isfinite(tl)
         delta = np.where(
             dev > np.maximum(0.25 * tl, 1e-9),  # tl is inf right after a start
             np.minimum(self._delta, 0.5 * tl),
@@ -492,9 +496,16 @@ class _Descent(_Batch):
         delta = np.maximum(delta, 1e-6 * self.cap)
         t = descent.newton_slide(m, pieces, psi, U, inv_uu, delta, self.p["damping"], self.convex)
         rev = dot(t, self._t_prev) < 0.0
-        self._delta = np.where(rev, 0.5 * delta, delta)
-        self._t_prev = t
-        self._t_len = np.sqrt(dot(t, t))
+        t_len = np.sqrt(dot(t, t))
+        if m.landed is None or np.all(m.landed):
+            self._delta = np.where(rev, 0.5 * delta, delta)
+            self._t_prev = t
+            self._t_len = t_len
+        else:  # not landed: keep the radius this step's checks set, no step to judge next
+            ok = m.landed
+            self._delta = np.where(ok & rev, 0.5 * delta, delta)
+            self._t_prev = np.where(ok[..., None], t, self._t_prev)
+            self._t_len = np.where(ok, t_len, np.inf)
         return t
 
     def _stack(self, x, y):

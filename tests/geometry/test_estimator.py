@@ -460,3 +460,17 @@ def test_sub_steps_and_reset(step):
     three.reset()
     assert three.batches[0].psi is None
     assert np.isfinite(three.update(0.0, seg).distance).all()
+
+
+@pytest.mark.parametrize("radii", [[0.4, 0.4, 0.01], [0.5, 0.02, 0.02], [0.3, 0.2, 0.005]])
+def test_thin_ellipsoids_converge(radii, rng):
+    """A pancake or needle: a first-order projection from far away overshoots through it and
+    never settles; the second-order one lands on the boundary (exact for ellipsoids)."""
+    a = np.array(radii)
+    x = rng.normal(size=(300, 3))
+    x = x / np.linalg.norm(x, axis=-1, keepdims=True) * rng.uniform(0.6, 1.5, (300, 1))
+    got = closest_points(Ellipsoid([0.0, 0.0, 0.0], a), x, x)
+    assert np.all(np.isfinite(got.distance))
+    np.testing.assert_allclose(got.distance, point_ellipsoid_distance(x, a), atol=1e-6)
+    gap = np.linalg.norm(got.robot_point - got.obstacle_point, axis=-1)
+    np.testing.assert_allclose(gap, got.distance, atol=1e-9)
