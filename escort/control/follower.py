@@ -72,12 +72,35 @@ def damped_solve(J: np.ndarray, b: np.ndarray, damping_identity: np.ndarray) -> 
     return J.T @ np.linalg.solve(J @ J.T + damping_identity, b)
 
 
+def singular_damping(JJt: np.ndarray, region: float, extra: float) -> float:
+    """Extra squared damping near a singularity (Nakamura and Hanafusa's variable damping).
+
+    With sigma the smallest singular value of J, it is extra^2 (1 - (sigma / region)^2)
+    inside ``region`` and zero outside, so the inverse is untouched away from singular
+    configurations and its gain 1 / sigma stays bounded by about 1 / (2 extra) near them.
+    """
+    sigma2 = float(np.linalg.eigvalsh(JJt)[0])
+    if sigma2 >= region * region:
+        return 0.0
+    return extra * extra * (1.0 - max(sigma2, 0.0) / (region * region))
+
+
+def variably_damped_solve(
+    J: np.ndarray, b: np.ndarray, damping: float, region: float, extra: float
+) -> np.ndarray:
+    """J^T (J J^T + (k^2 + lambda^2) I)^-1 b with lambda^2 from :func:`singular_damping`."""
+    JJt = J @ J.T
+    JJt.flat[:: JJt.shape[0] + 1] += damping**2 + singular_damping(JJt, region, extra)
+    return J.T @ np.linalg.solve(JJt, b)
+
+
 class TaskSpaceController(FollowerController):
     """Resolved-acceleration tracking of the reference pose (sections 5.6-5.7, 6.3).
 
     ``kp`` [1/s^2], ``kd`` [1/s] position gains; ``kpo`` [1/s^2], ``kdo`` [1/s] orientation
     gains (all scalars, section 6.2); ``damping`` the damping factor k of the damped
-    inverse (k^2 is added to J J^T).
+    inverse (k^2 is added to J J^T); ``singular_region``, ``singular_extra``: optional
+    variable damping near singularities (:func:`singular_damping`; off by default).
     """
 
     def __init__(
@@ -88,6 +111,8 @@ class TaskSpaceController(FollowerController):
         kdo: float,
         *,
         damping: float = 1e-3,
+        singular_region: float = 0.0,
+        singular_extra: float = 0.0,
         planar: bool = False,
     ) -> None:
         self.kp = positive("kp", kp)
@@ -97,6 +122,10 @@ class TaskSpaceController(FollowerController):
         if not np.isfinite(damping) or damping < 0:
             raise ScenarioError(f"damping must be >= 0, got {damping}")
         self.damping = float(damping)
+        if singular_region < 0 or singular_extra < 0:
+            raise ScenarioError("singular_region and singular_damping must be >= 0")
+        self.singular_region = float(singular_region)
+        self.singular_extra = float(singular_extra)
         self.planar = planar
         self._damping_identity = self.damping**2 * np.eye(2 if planar else 6)
 
@@ -140,6 +169,11 @@ class TaskSpaceController(FollowerController):
             )
             U = np.concatenate([U_p, U_o])
             rhs = U - kin.jdot_dq
-        ddq = damped_solve(J, rhs, self._damping_identity)
+        if self.singular_region > 0.0 and self.singular_extra > 0.0:
+            ddq = variably_damped_solve(
+                J, rhs, self.damping, self.singular_region, self.singular_extra
+            )
+        else:
+            ddq = damped_solve(J, rhs, self._damping_identity)
         tau = kin.M @ ddq + kin.h
         return ControlOutput(tau, ddq, U, e, orientation)

@@ -242,6 +242,8 @@ class Simulation:
                 spec.kpo,
                 spec.kdo,
                 damping=spec.damping,
+                singular_region=spec.singular_region,
+                singular_extra=spec.singular_damping,
                 planar=self.follower.planar,
             )
         project = None

@@ -179,6 +179,12 @@ class TaskSpaceSpec(Strict):
     damping: float = Field(
         default=1e-3, ge=0.0, description="damping factor k of J^T (J J^T + k^2 I)^-1"
     )
+    singular_region: float = Field(
+        default=0.0, ge=0.0, description="smallest singular value below which damping grows"
+    )
+    singular_damping: float = Field(
+        default=0.0, ge=0.0, description="largest extra damping factor at a singularity"
+    )
     gamma: bool = Field(default=False, description="the curvature feed-forward term (6.47)")
     gamma_acceleration: bool = Field(
         default=False, description="include the second-derivative term of gamma (6.4.1)"
