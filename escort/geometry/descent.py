@@ -203,34 +203,30 @@ def _projection_step(b, g, gg, inv_gn, H, n, cap, level):
     First order it is Newton's -beta grad / |grad|^2. With the Hessian it takes the root of
     the quadratic model beta - tau |g|^2 + tau^2 g.Hg / 2 along the line (exact for spheres
     and ellipsoids): far from a thin ellipsoid the first-order step overshoots through it and
-    the projection would never settle. Without a root (a point far outside, the line passes
-    by) it goes to the model's minimum along the line. Capped at ``cap``. Returns the move
-    and whether it landed (a root within the cap): where it did not, psi is still off the
-    boundary and the slide waits for the next projection (from a new gradient direction).
+    the projection would never settle. Without a root (a point beside a thin ellipsoid, the
+    line passes it by) it takes the closest point of the model's zero set instead
+    (:func:`_curved_projection`). Capped at ``cap``. Returns the move and whether it landed
+    (a root along the line within the cap): where it did not, the slide waits for the next
+    step, which starts from the projected point with its own normal.
     """
     target = b - level / inv_gn  # beta at the offset, first order
     root = True
     if H is None:
         tau = target / np.maximum(gg, TINY_GRADIENT**2)
-    else:
-        c = np.maximum(dot(g, matvec(H, g)), 0.0)
-        disc = gg * gg - 2.0 * target * c
+    else:  # (no root: the curved projection below replaces the step)
+        disc = gg * gg - 2.0 * target * dot(g, matvec(H, g))
         root = disc >= 0.0
-        tau = np.where(
-            root,
-            2.0 * target / (gg + np.sqrt(np.where(root, disc, 0.0)) + 1e-300),
-            gg / (c + 1e-300),
-        )
+        tau = (target + target) / (gg + np.sqrt(np.maximum(disc, 0.0)) + 1e-300)
     length = tau / inv_gn  # signed length along n
-    ratio = cap / (np.abs(length) + 1e-300)
-    step = -(np.minimum(1.0, ratio) * length)[..., None] * n
+    alen = np.abs(length)
+    step = (length * np.maximum(-1.0, -cap / (alen + 1e-300)))[..., None] * n
     if H is not None and not np.all(root):
         # Still not landed: the slide needs the normal at the projected point, next step.
         miss = ~np.broadcast_to(root, b.shape)
         step = np.array(step)
         cap_m = np.broadcast_to(cap, b.shape)[miss]
         step[miss] = _curved_projection(target[miss], g[miss], H[miss], cap_m)
-    return step, root & (ratio >= 1.0)
+    return step, root & (alen <= cap)
 
 
 def _curved_projection(target, g, H, cap, iterations=12):
