@@ -1,5 +1,5 @@
-"""The world: obstacles from scenario tables, leader capsules and self pairs in closed form,
-and the exact (coal) clearance judge."""
+"""The world: obstacles from scenario tables, leader capsules and self pairs, and the exact
+(coal) clearance judge."""
 
 from __future__ import annotations
 
@@ -7,24 +7,9 @@ import numpy as np
 import pytest
 
 from escort.errors import ScenarioError
-from escort.geometry.segment import segment_segment
 from escort.robots import kr16
 from escort.sim.scenario import SCENARIO_ROOT, load_scenario
-from escort.sim.world import build_shape, closest_segment_points
-
-
-def test_closest_segment_points_match_the_geometry_oracle(rng):
-    for trial in range(300):
-        a0, a1, b0, b1 = (rng.normal(size=(6, 3)) for _ in range(4))
-        if trial % 4 == 0:
-            a1 = a0.copy()  # a point
-        if trial % 5 == 0:
-            b1 = b0 + 0.7 * (a1 - a0)  # parallel
-        mine, oracle = closest_segment_points(a0, a1, b0, b1), segment_segment(a0, a1, b0, b1)
-        np.testing.assert_allclose(mine.distance, oracle.distance, atol=1e-12)
-        np.testing.assert_allclose(
-            np.linalg.norm(mine.p - mine.q, axis=1), mine.distance, atol=1e-12
-        )
+from escort.sim.world import build_shape
 
 
 def test_shapes_from_tables_with_degrees_and_composites():
@@ -73,7 +58,7 @@ def test_bad_obstacle_tables_name_the_field(tmp_path):
 
 
 def test_leader_capsules_are_measured_exactly_and_agree_with_coal(tmp_path):
-    """Leader links as obstacles: the controller's closed-form distances equal the judge's."""
+    """Leader links as obstacles: the controller's distances equal the judge's."""
     from escort.sim.runner import Simulation
 
     s = load_scenario(SCENARIO_ROOT / "thesis" / "7.5-moving-spheres-elbow-up.toml")
