@@ -20,12 +20,11 @@ rates d_dot [m/s] = (v_robot_point - v_other_point) . n.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import coal
 import numpy as np
 import pinocchio as pin
 
+from escort.control.avoidance import Contacts
 from escort.errors import EscortError, ScenarioError
 from escort.geometry import Obstacle
 from escort.geometry.exact import to_coal
@@ -56,18 +55,6 @@ def prefixed_copy(model: pin.Model, prefix: str) -> pin.Model:
         frame.name = prefix + frame.name
         out.frames[i] = frame
     return out
-
-
-class SelfContacts(NamedTuple):
-    """Both sides of each near self pair (2 S rows): the fields of
-    :class:`~escort.control.avoidance.Contacts` in order."""
-
-    distance: np.ndarray
-    d_dot: np.ndarray
-    normal: np.ndarray
-    point: np.ndarray
-    capsule: np.ndarray
-    key: np.ndarray
 
 
 class PairDistances:
@@ -251,7 +238,7 @@ class PairDistances:
         normal: np.ndarray,
         robot_point: np.ndarray,
         obstacle_point: np.ndarray,
-    ) -> SelfContacts | None:
+    ) -> Contacts | None:
         """One step: fill the (K, M + Kl) arrays for the near pairs against other bodies and
         return the near self pairs' contacts (None if there are none).
 
@@ -304,7 +291,7 @@ class PairDistances:
         g = d[mine]
         d_dot = np.einsum("pi,pi->p", va - vb, n)
         keys = 10**6 + a * 100 + b  # one per (capsule, capsule) pair and side
-        return SelfContacts(
+        return Contacts(
             np.concatenate([g, g]),
             np.concatenate([d_dot, d_dot]),
             np.concatenate([n, -n]),
