@@ -42,8 +42,7 @@ from escort.errors import ShapeError
 from escort.geometry import descent
 from escort.geometry._fast import dot, matvec, vecmat
 from escort.geometry.base import Shape
-from escort.geometry.motion import Static
-from escort.geometry.obstacle import Obstacle
+from escort.geometry.obstacle import Obstacle, as_obstacles
 from escort.geometry.segment import segment_box
 from escort.geometry.shapes import Box, Capsule, HalfSpace, Primitive, Sphere
 
@@ -615,15 +614,7 @@ class DistanceEstimator:
         closed_form: bool | str = True,
         pair_mask=None,
     ):
-        obs = []
-        for i, o in enumerate(obstacles):
-            if isinstance(o, Shape):
-                o = Obstacle(o, Static(), name=f"{o.kind}{i}")
-            if not isinstance(o, Obstacle):
-                raise ShapeError(
-                    f"DistanceEstimator: obstacles[{i}] must be an Obstacle or a Shape, got {o!r}"
-                )
-            obs.append(o)
+        obs = as_obstacles(obstacles, "DistanceEstimator")
         self.obstacles: list[Obstacle] = obs
         try:
             K = int(n_segments)

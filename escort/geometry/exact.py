@@ -34,8 +34,7 @@ import numpy as np
 from escort.errors import ShapeError
 from escort.geometry.base import Shape
 from escort.geometry.estimator import PRISM_HALF_LENGTH, Contacts
-from escort.geometry.motion import Static
-from escort.geometry.obstacle import Obstacle
+from escort.geometry.obstacle import as_obstacles
 from escort.geometry.rfunctions import Intersection, Union
 from escort.geometry.shapes import Box, Capsule, Cylinder, Ellipsoid, HalfSpace, Sphere
 
@@ -119,15 +118,7 @@ class ExactDistance:
     """
 
     def __init__(self, obstacles, gjk_tolerance: float = 1e-9, rho0: float = 0.3):
-        obs = []
-        for i, o in enumerate(obstacles):
-            if isinstance(o, Shape):
-                o = Obstacle(o, Static(), name=f"{o.kind}{i}")
-            if not isinstance(o, Obstacle):
-                raise ShapeError(
-                    f"ExactDistance: obstacles[{i}] must be an Obstacle or a Shape, got {o!r}"
-                )
-            obs.append(o)
+        obs = as_obstacles(obstacles, "ExactDistance")
         self.obstacles = obs
         self.M = len(obs)
         self.rho0 = float(rho0)

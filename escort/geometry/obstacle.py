@@ -92,3 +92,16 @@ class Obstacle:
 
     def __repr__(self) -> str:
         return f"Obstacle({self.shape!r}, {type(self.motion).__name__}, name={self.name!r})"
+
+
+def as_obstacles(items, owner: str) -> list[Obstacle]:
+    """``items`` as :class:`Obstacle` s: a bare :class:`Shape` becomes a static obstacle named
+    after its kind and index; anything else raises :class:`ShapeError` naming ``owner``."""
+    out = []
+    for i, o in enumerate(items):
+        if isinstance(o, Shape):
+            o = Obstacle(o, Static(), name=f"{o.kind}{i}")
+        if not isinstance(o, Obstacle):
+            raise ShapeError(f"{owner}: obstacles[{i}] must be an Obstacle or a Shape, got {o!r}")
+        out.append(o)
+    return out

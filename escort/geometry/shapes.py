@@ -14,6 +14,7 @@ shape (circle, ellipse, rectangle, superellipse, stadium, line), a prism along z
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 
 import numpy as np
 
@@ -80,9 +81,9 @@ class Primitive(Shape):
         return (type(self), self.dim)
 
     @classmethod
+    @abstractmethod
     def _canonical(cls, key: tuple, arr: dict, z: np.ndarray, order: int):
         """beta, gradient, Hessian in the canonical frame for stacked parameters ``arr``."""
-        raise NotImplementedError
 
     @classmethod
     def _canonical_pieces(cls, key: tuple, arr: dict, z: np.ndarray, order: int):
