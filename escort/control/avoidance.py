@@ -12,11 +12,15 @@ and the unit normal n from the obstacle to the robot, and the step's
   contact within the influence distance (one contact: S(n), 6.11; several: the intersection
   of their tangent planes, 6.10).
 - **Whole robot** (6.9): each force at its robot point p maps to the end effector by
-  J^-T J_p^T F_p (5.33), with the damped inverse; the *mapped* forces are summed (not the
+  J^-T J_p^T F_p (5.33), with the follower law's singularity-robust inverse
+  (:mod:`escort.control.inverse`); the *mapped* forces are summed (not the
   raw ones: figure 5.3, example 5.35-5.36), computed as W = J^-T (sum_p J_p^T F_p) with one
   solve. W = [W_p; W_o]: W_p enters the position loop with n = W_p / |W_p| (6.89)-(6.92), W_o
   the orientation loop through F_o = B^-1 R^T W_o (5.34), (6.91).
-- Joint-limit accelerations u_c (6.97) join the joint-space sum before the mapping (6.11).
+- Joint-limit accelerations u_c are joint accelerations, added to the follower's joint
+  acceleration as the first form of (6.97) writes them, ddq = u_2 + u_c. (Mapping them to the
+  end effector as forces, the second form, multiplies them by (J^T J)^-1, without bound
+  near a singularity: docs/control.md.)
 - gamma (6.47) on P (position) and beta (6.93) on P_o = S(F_o / |F_o|) (orientation), from
   backward differences of the projectors over control steps (:class:`ProjectorHistory`);
   optional, and the acceleration term separately so (6.4.1).
@@ -33,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from escort.control.inverse import DampedInverse
 from escort.control.orientation import OrientationError
 from escort.control.projection import ProjectorHistory, free_space_projector, gamma
 from escort.control.repulsion import JointLimitField, RepulsiveField
@@ -52,8 +57,9 @@ class AvoidanceOutput(NamedTuple):
     [W_p; W_o]; ``gamma``, ``beta`` (3,); ``projector`` (3, 3) for the projected error;
     ``normal`` (3,) the contact normal n (zero away from obstacles); ``force`` (P,) the
     magnitudes per contact [m/s^2]; ``joint_force`` (nq,) the repulsion in joint space, what
-    the joint-space law adds (5.21): sum J_p^T F_p + u_c for the whole robot, J_v^T W_p for
-    the end effector.
+    the joint-space law adds (5.21): sum J_p^T F_p for the whole robot, J_v^T W_p for the
+    end effector; ``joint_acceleration`` (nq,) [rad/s^2] the joint-limit push u_c (6.97),
+    which every law adds to its joint acceleration.
     """
 
     extra_position: np.ndarray
@@ -65,6 +71,7 @@ class AvoidanceOutput(NamedTuple):
     normal: np.ndarray
     force: np.ndarray
     joint_force: np.ndarray
+    joint_acceleration: np.ndarray
 
 
 class Avoidance:
@@ -73,7 +80,8 @@ class Avoidance:
     ``field`` the repulsive field; ``whole_robot`` map forces from every capsule point (6.9)
     rather than treat the end effector alone (6.3); ``kd``, ``kdo`` the controller's
     derivative gains (gamma and beta use them); ``dt`` [s] the control step (projector
-    rates); ``damping`` k of the damped inverse; ``use_gamma`` include gamma/beta,
+    rates); ``inverse`` the follower law's damped inverse (J^-T of 5.33 and the contacts'
+    mobility); ``use_gamma`` include gamma/beta,
     ``gamma_acceleration`` include their second-derivative term; ``joint_limits`` an optional
     :class:`JointLimitField`; ``planar`` position rows only; ``orientation_loop`` whether the
     follower law has an orientation loop for F_o + beta (the task-space law does, the
@@ -88,7 +96,7 @@ class Avoidance:
         kd: float,
         kdo: float,
         dt: float,
-        damping: float = 1e-3,
+        inverse: DampedInverse | None = None,
         use_gamma: bool = False,
         gamma_acceleration: bool = False,
         joint_limits: JointLimitField | None = None,
@@ -98,13 +106,13 @@ class Avoidance:
         self.field = field
         self.whole_robot = whole_robot
         self.kd, self.kdo = float(kd), float(kdo)
-        self.damping2 = float(damping) ** 2
+        self.rows = 2 if planar else 6
+        self.inverse = DampedInverse(rows=self.rows) if inverse is None else inverse
         self.use_gamma = use_gamma
         self.gamma_acceleration = gamma_acceleration
         self.joint_limits = joint_limits
         self.planar = planar
         self.orientation_loop = orientation_loop
-        self.rows = 2 if planar else 6
         self.position_history = ProjectorHistory(dt)
         self.orientation_history = ProjectorHistory(dt)
 
@@ -140,6 +148,9 @@ class Avoidance:
         orientation = error.orientation if self.orientation_loop else None
         if orientation is not None and self.whole_robot:
             extra_orientation, beta = self._orientation_terms(orientation, W, key)
+        limit_push = (
+            self._zero_joints(kin) if self.joint_limits is None else self.joint_limits(kin.q)
+        )
         return AvoidanceOutput(
             extra_position=W[:3] + g,
             extra_orientation=extra_orientation,
@@ -150,12 +161,12 @@ class Avoidance:
             normal=n,
             force=F,
             joint_force=joint_force,
+            joint_acceleration=limit_push,
         )
 
-    def _to_task(self, kin: Kinematics, tau: np.ndarray) -> np.ndarray:
-        """J^-T tau with the damped inverse: (J J^T + k^2 I)^-1 J tau (5.33)."""
-        J = kin.J[: self.rows]
-        return np.linalg.solve(J @ J.T + self.damping2 * np.eye(self.rows), J @ tau)
+    @staticmethod
+    def _zero_joints(kin: Kinematics) -> np.ndarray:
+        return np.zeros(len(kin.q))
 
     @staticmethod
     def _point_jacobians(kin: Kinematics, contacts: Contacts) -> np.ndarray:
@@ -175,14 +186,13 @@ class Avoidance:
     def _mobility(self, kin: Kinematics, contacts: Contacts, Jp: np.ndarray | None) -> np.ndarray:
         """(P,) each contact's mobility (module docstring of escort.control.repulsion): the
         normal acceleration its point gets per unit of repulsion commanded there, through
-        (5.33) and the damped inverse: |(J J^T + k^2 I)^-1 J J_p^T n|^2; 1 for the tool point
+        (5.33) and the damped inverse: |(J J^T + mu I)^-1 J J_p^T n|^2; 1 for the tool point
         of end-effector-only avoidance, whose repulsion is commanded directly."""
         P = len(contacts.distance)
         if Jp is None or P == 0:
             return np.ones(P)
         g = np.einsum("pij,pi->pj", Jp, contacts.normal)  # (P, nq): J_p^T n
-        J = kin.J[: self.rows]
-        v = np.linalg.solve(J @ J.T + self.damping2 * np.eye(self.rows), J @ g.T)  # (rows, P)
+        v = self.inverse.factor(kin).transpose_solve(g.T)  # (rows, P)
         return np.einsum("ip,ip->p", v, v)
 
     @staticmethod
@@ -216,10 +226,7 @@ class Avoidance:
         idx = np.flatnonzero(pushing)
         if len(idx):
             joint_force = np.einsum("pij,pi->j", Jp[idx], forces[idx])
-        if self.joint_limits is not None:
-            joint_force = joint_force + self.joint_limits(kin.q)
-        if joint_force.any():
-            W[: self.rows] = self._to_task(kin, joint_force)
+            W[: self.rows] = self.inverse.factor(kin).transpose_solve(joint_force)
         W_p = W[:3]
         norm = float(np.linalg.norm(W_p))
         n = W_p / norm if norm > 0.0 else _ZERO3
@@ -233,10 +240,6 @@ class Avoidance:
         the forces act at the tool point, W_p = sum F n."""
         W = np.zeros(6)
         W[:3] = forces[pushing].sum(axis=0) if pushing.any() else _ZERO3
-        if self.joint_limits is not None:
-            u_c = self.joint_limits(kin.q)
-            if u_c.any():
-                W[: self.rows] += self._to_task(kin, u_c)
         # Every contact within the influence distance counts for the projection, not only
         # those pushing now: the time-to-collision field lets the tool rest against a
         # wall with a vanishing force, and the wall still blocks that direction.

@@ -6,11 +6,10 @@ Feedback linearization with resolved acceleration: with U the commanded tool acc
     ddq = J^# (U - Jdot dq),        u = M(q) ddq + C(q, dq) dq + G(q)
 
 (eq. 5.5 with C dq, not G dq; eq. 6.20 with M, not M^-1: docs/errata.md), where J^# is the
-damped least-squares inverse J^T (J J^T + k^2 I)^-1 of chapter 7. escort reads the thesis's
-"damping constant 1e-3" as the damping factor k of that inverse (its usual definition), so
-k^2 = 1e-6 is added to J J^T: the inverse differs from J^-1 only where a singular value of J
-falls towards k. (Adding 1e-3 itself would cost ~1 mm of tracking near the singular
-passages of scenario 7.1.) The position loop is the PD (5.11) with scalar gains,
+damped least-squares inverse J^T (J J^T + mu I)^-1 of chapter 7, with mu = k^2 (the thesis's
+"damping constant 1e-3" read as the damping factor k) plus a variable damping that grows
+only near singularities (:mod:`escort.control.inverse`). The part of the joint space the task
+leaves free gets a damped posture term. The position loop is the PD (5.11) with scalar gains,
 
     U_p = xddot_d - kp (x - x_d) - kd (xdot - xdot_d),
 
@@ -30,6 +29,7 @@ import numpy as np
 
 from escort.control.avoidance import AvoidanceOutput
 from escort.control.effort import prioritized_torque
+from escort.control.inverse import EXTRA, REGION, DampedFactor, DampedInverse
 from escort.control.orientation import orientation_command
 from escort.control.tracking import TrackingError, tracking_error
 from escort.errors import ControlError
@@ -78,6 +78,10 @@ class FollowerController(ABC):
 
 
 _ZERO3 = np.zeros(3)
+#: Default posture gains [1/s^2], [1/s]: critically damped, a 0.3 s time constant, well
+#: below the task's (kp = 100).
+POSTURE_KP = 10.0
+POSTURE_KD = 2.0 * np.sqrt(POSTURE_KP)
 
 
 def effective_limits(limits: np.ndarray | None) -> np.ndarray | None:
@@ -99,45 +103,19 @@ def positive(name: str, value: float) -> float:
     return value
 
 
-def damped_solve(J: np.ndarray, b: np.ndarray, damping_identity: np.ndarray) -> np.ndarray:
-    """J^T (J J^T + k^2 I)^-1 b: the damped inverse of chapter 7 applied to b.
-
-    ``damping_identity`` is k^2 I of J's row count.
-    """
-    return J.T @ np.linalg.solve(J @ J.T + damping_identity, b)
-
-
-def singular_damping(JJt: np.ndarray, region: float, extra: float) -> float:
-    """Extra squared damping near a singularity (Nakamura and Hanafusa's variable damping).
-
-    With sigma the smallest singular value of J, it is extra^2 (1 - (sigma / region)^2)
-    inside ``region`` and zero outside, so the inverse is untouched away from singular
-    configurations and its gain 1 / sigma stays bounded by about 1 / (2 extra) near them.
-    """
-    sigma2 = float(np.linalg.eigvalsh(JJt)[0])
-    if sigma2 >= region * region:
-        return 0.0
-    return extra * extra * (1.0 - max(sigma2, 0.0) / (region * region))
-
-
-def variably_damped_solve(
-    J: np.ndarray, b: np.ndarray, damping: float, region: float, extra: float
-) -> np.ndarray:
-    """J^T (J J^T + (k^2 + lambda^2) I)^-1 b with lambda^2 from :func:`singular_damping`."""
-    JJt = J @ J.T
-    JJt.flat[:: JJt.shape[0] + 1] += damping**2 + singular_damping(JJt, region, extra)
-    return J.T @ np.linalg.solve(JJt, b)
-
-
 class TaskSpaceController(FollowerController):
     """Resolved-acceleration tracking of the reference pose (sections 5.6-5.7, 6.3).
 
     ``kp`` [1/s^2], ``kd`` [1/s] position gains; ``kpo`` [1/s^2], ``kdo`` [1/s] orientation
-    gains (all scalars, section 6.2); ``damping`` the damping factor k of the damped
-    inverse (k^2 is added to J J^T); ``singular_region``, ``singular_extra``: variable
-    damping near singularities (:func:`singular_damping`); ``torque_limits`` (nq,) [N m]:
-    when the torques do not fit, the tracking part is scaled before the avoidance part
-    (:mod:`escort.control.effort`; None or inf: no limit).
+    gains (all scalars, section 6.2). ``inverse`` the singularity-robust J^# shared with the
+    avoidance law (:class:`~escort.control.inverse.DampedInverse`; by default one from
+    ``damping`` k, ``singular_region`` epsilon and ``singular_extra`` lambda_max).
+    ``posture_kp`` [1/s^2], ``posture_kd`` [1/s]: the joint-space term
+    (I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)) that the task leaves free (the
+    self-motion of a redundant robot, the lost direction at a singularity), with
+    ``posture`` (nq,) [rad] the follower's first commanded configuration unless given.
+    ``torque_limits`` (nq,) [N m]: when the torques do not fit, the tracking part is scaled
+    before the avoidance part (:mod:`escort.control.effort`; None or inf: no limit).
     """
 
     def __init__(
@@ -148,8 +126,12 @@ class TaskSpaceController(FollowerController):
         kdo: float,
         *,
         damping: float = 1e-3,
-        singular_region: float = 0.0,
-        singular_extra: float = 0.0,
+        singular_region: float = REGION,
+        singular_extra: float = EXTRA,
+        inverse: DampedInverse | None = None,
+        posture_kp: float = POSTURE_KP,
+        posture_kd: float = POSTURE_KD,
+        posture: np.ndarray | None = None,
         planar: bool = False,
         torque_limits: np.ndarray | None = None,
     ) -> None:
@@ -157,15 +139,18 @@ class TaskSpaceController(FollowerController):
         self.kd = positive("kd", kd)
         self.kpo = positive("kpo", kpo)
         self.kdo = positive("kdo", kdo)
-        if not np.isfinite(damping) or damping < 0:
-            raise ControlError(f"damping must be >= 0, got {damping}")
-        self.damping = float(damping)
-        if singular_region < 0 or singular_extra < 0:
-            raise ControlError("singular_region and singular_damping must be >= 0")
-        self.singular_region = float(singular_region)
-        self.singular_extra = float(singular_extra)
         self.planar = planar
-        self._damping_identity = self.damping**2 * np.eye(2 if planar else 6)
+        self.rows = 2 if planar else 6
+        if inverse is None:
+            inverse = DampedInverse(damping, singular_region, singular_extra, rows=self.rows)
+        elif inverse.rows != self.rows:
+            raise ControlError(f"the damped inverse has {inverse.rows} rows, the law {self.rows}")
+        self.inverse = inverse
+        for name, value in (("posture_kp", posture_kp), ("posture_kd", posture_kd)):
+            if not np.isfinite(value) or value < 0:
+                raise ControlError(f"{name} must be >= 0 and finite, got {value}")
+        self.posture_kp, self.posture_kd = float(posture_kp), float(posture_kd)
+        self.posture = None if posture is None else np.array(posture, dtype=float)
         self.torque_limits = effective_limits(torque_limits)
 
     def command(
@@ -177,80 +162,62 @@ class TaskSpaceController(FollowerController):
         error: TrackingError | None = None,
         t: float = 0.0,
     ) -> ControlOutput:
-        """Torques (6.20) for the reference, plus the avoidance terms (6.53), (6.91).
+        """Torques (6.20) for the reference, plus the avoidance terms (6.53), (6.91), (6.97).
 
-        The position loop adds ``avoidance.extra_position`` (3,) = W_p + gamma to U_p; the
-        orientation loop adds ``avoidance.extra_orientation`` (3,) = F_o + beta inside
-        R B (.) as in (6.91): U_o += R B(Phi_e) extra_orientation.
+        The tracking part is ddq_track = J^# (U - Jdot dq) plus the posture term; the
+        avoidance part ddq_avoid = J^# U_avoid + u_c, where U_avoid = [W_p + gamma;
+        R B(Phi_e) (F_o + beta)] (the orientation loop's extra term inside R B (.) as in
+        (6.91)) and u_c the joint-limit push, a joint acceleration (6.97). The torque is
+        M (ddq_track + ddq_avoid) + C dq + G, scaled within the torque limits tracking first.
         """
         if error is None:
             error = tracking_error(kin, ref)
-        if self.torque_limits is not None and avoidance is not None:
-            return self._prioritized(kin, ref, avoidance, error, self.torque_limits)
-        U_p = ref.a - self.kp * error.e - self.kd * error.e_dot  # (5.11)
-        extra_orientation = None
-        if avoidance is not None:
-            U_p = U_p + avoidance.extra_position
-            extra_orientation = avoidance.extra_orientation
-        orientation = error.orientation
-        if self.planar or orientation is None:
-            J = kin.J[:2]
-            U = U_p[:2]
-            rhs = U - kin.jdot_dq[:2]
-        else:
-            J = kin.J
-            U_o = orientation_command(
-                orientation, ref.domega, self.kpo, self.kdo, extra=extra_orientation
-            )
-            U = np.concatenate([U_p, U_o])
-            rhs = U - kin.jdot_dq
-        ddq = self._solve(J, rhs)
-        M, h = kin.dynamics()
-        tau = M @ ddq + h
-        if self.torque_limits is not None:  # no avoidance: the tracking part alone is scaled
-            effort = prioritized_torque(
-                *kin.dynamics(), ddq, np.zeros_like(ddq), self.torque_limits
-            )
-            return ControlOutput(effort.tau, effort.tracking * ddq, U, error, effort.tracking)
-        return ControlOutput(tau, ddq, U, error)
-
-    def _solve(self, J: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """J^# rhs with the (variably) damped inverse; ``rhs`` (rows,) or (rows, k)."""
-        if self.singular_region > 0.0 and self.singular_extra > 0.0:
-            return variably_damped_solve(
-                J, rhs, self.damping, self.singular_region, self.singular_extra
-            )
-        return damped_solve(J, rhs, self._damping_identity)
-
-    def _prioritized(
-        self,
-        kin: Kinematics,
-        ref: MovingFrame,
-        avoidance: AvoidanceOutput,
-        error: TrackingError,
-        limits: np.ndarray,
-    ) -> ControlOutput:
-        """(6.20) with the tracking and the avoidance parts solved apart and combined within
-        the torque limits, avoidance first (:mod:`escort.control.effort`)."""
+        factor = self.inverse.factor(kin)
+        rows = self.rows
         U_p = ref.a - self.kp * error.e - self.kd * error.e_dot  # (5.11)
         orientation = error.orientation
-        if self.planar or orientation is None:
-            J = kin.J[:2]
-            U_track = U_p[:2]
-            U_avoid = avoidance.extra_position[:2]
-            jdot_dq = kin.jdot_dq[:2]
-        else:
-            J = kin.J
+        use_orientation = not self.planar and orientation is not None
+        if use_orientation:
+            assert orientation is not None
             U_o = orientation_command(orientation, ref.domega, self.kpo, self.kdo)
             U_track = np.concatenate([U_p, U_o])
+        else:
+            U_track = U_p[:rows]
+        ddq_track = factor.solve(U_track - kin.jdot_dq[:rows]) + self._posture_term(factor, kin)
+        M, h = kin.dynamics()
+        if avoidance is None:
+            if self.torque_limits is None:
+                return ControlOutput(M @ ddq_track + h, ddq_track, U_track, error)
+            U_avoid = np.zeros(rows)
+            ddq_avoid = np.zeros_like(ddq_track)
+        else:
             extra = avoidance.extra_orientation
-            R_B_extra = (
-                _ZERO3 if extra is None else orientation.R @ orientation.B_times(extra.tolist())
-            )
-            U_avoid = np.concatenate([avoidance.extra_position, R_B_extra])
-            jdot_dq = kin.jdot_dq
-        both = self._solve(J, np.column_stack([U_track - jdot_dq, U_avoid]))
-        effort = prioritized_torque(*kin.dynamics(), both[:, 0], both[:, 1], limits)
-        ddq = effort.tracking * both[:, 0] + effort.avoidance * both[:, 1]
+            if use_orientation and extra is not None:
+                assert orientation is not None
+                R_B_extra = orientation.R @ orientation.B_times(extra.tolist())
+                U_avoid = np.concatenate([avoidance.extra_position, R_B_extra])
+            elif use_orientation:
+                U_avoid = np.concatenate([avoidance.extra_position, _ZERO3])
+            else:
+                U_avoid = avoidance.extra_position[:rows]
+            ddq_avoid = factor.solve(U_avoid) + avoidance.joint_acceleration
+        if self.torque_limits is None:
+            ddq = ddq_track + ddq_avoid
+            return ControlOutput(M @ ddq + h, ddq, U_track + U_avoid, error)
+        effort = prioritized_torque(M, h, ddq_track, ddq_avoid, self.torque_limits)
+        ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
         U = effort.tracking * U_track + effort.avoidance * U_avoid
         return ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)
+
+    def _posture_term(self, factor: DampedFactor, kin: Kinematics) -> np.ndarray | float:
+        """(I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)), or 0 when both gains
+        are zero or the task leaves nothing free (a square J far from singularities, where
+        the term is below 1e-6 of its argument)."""
+        if self.posture is None:
+            self.posture = kin.q.copy()
+        if self.posture_kp == 0.0 and self.posture_kd == 0.0:
+            return 0.0
+        if factor.extra2 == 0.0 and factor.J.shape[0] == factor.J.shape[1]:
+            return 0.0
+        pull = -self.posture_kd * kin.dq - self.posture_kp * (kin.q - self.posture)
+        return factor.null_space(pull)

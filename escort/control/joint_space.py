@@ -74,10 +74,14 @@ class JointSpaceController(FollowerController):
         t: float = 0.0,
     ) -> ControlOutput:
         """Torques for (5.21): the repulsion enters in joint space, ``avoidance.joint_force``
-        (J_v^T F_rep for a force on the tool point, sum J_p^T F_p for the whole robot)."""
+        (J_v^T F_rep for a force on the tool point, sum J_p^T F_p for the whole robot) plus
+        the joint-limit push ``avoidance.joint_acceleration`` (6.97)."""
         q_d = self.desired_joints(kin, ref, t)
         track = -self.kp * (kin.q - q_d) - self.kd * kin.dq
-        avoid = avoidance.joint_force if avoidance is not None else np.zeros_like(track)
+        if avoidance is None:
+            avoid = np.zeros_like(track)
+        else:
+            avoid = avoidance.joint_force + avoidance.joint_acceleration
         if error is None:
             error = tracking_error(kin, ref)
         if self.torque_limits is not None:

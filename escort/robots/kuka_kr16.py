@@ -45,6 +45,17 @@ LOWER = _deg([-185.0, -155.0, -130.0, -350.0, -130.0, -350.0])
 UPPER = _deg([185.0, 35.0, 154.0, 350.0, 130.0, 350.0])
 VELOCITY = _deg([156.0, 156.0, 156.0, 330.0, 330.0, 615.0])
 
+#: Time [s] to reach the rated joint speed from rest, in the torque estimate below.
+ACCELERATION_TIME = 0.3
+#: Least torque [N m] of the wrist joints A4-A6: the rated 16 kg payload's static moment at
+#: 0.1 m, 15.7 N m, with a quarter of margin.
+WRIST_TORQUE_FLOOR = 20.0
+#: Joint torque limits [N m]: an estimate, since KUKA publishes none. Hold the arm anywhere
+#: within the limits and reach the rated speed from rest in ACCELERATION_TIME:
+#: max_q |G_i(q)| + max_q M_ii(q) VELOCITY_i / ACCELERATION_TIME, at least WRIST_TORQUE_FLOOR
+#: at the wrist (:func:`torque_estimate`; docs/robots.md), rounded to 1 N m.
+EFFORT = (1745.0, 2231.0, 546.0, 20.0, 20.0, 20.0)
+
 #: Link masses [kg] (ARTE toolbox KR16_2 split, 235 kg in all).
 MASSES = (94.0, 47.0, 35.25, 23.5, 23.5, 11.75)
 
@@ -111,7 +122,7 @@ def _link_solids() -> list[tuple[float, np.ndarray, np.ndarray, float]]:
 
 def build_model() -> pin.Model:
     """The KR16 as a pinocchio model with its base frame b at the world origin."""
-    limits = JointLimits(LOWER, UPPER, VELOCITY, np.full(6, np.inf))
+    limits = JointLimits(LOWER, UPPER, VELOCITY, np.array(EFFORT))
     model = build_dh_model(DH_TABLE, limits, joint_names=JOINT_NAMES, ee_frame="flange")
     model.name = "kr16"
     data = model.createData()
@@ -120,6 +131,21 @@ def build_model() -> pin.Model:
         inertia_world = _solid_capsule(mass, p0, p1, radius)
         model.appendBodyToJoint(j, data.oMi[j].actInv(inertia_world), pin.SE3.Identity())
     return model
+
+
+def torque_estimate(robot: Robot, samples: int = 2000, seed: int = 0) -> np.ndarray:
+    """The torque estimate of :data:`EFFORT` [N m] for ``robot``: maxima over ``samples``
+    random configurations within its limits (joint ranges wider than a turn taken as one
+    turn) of the gravity torque and the inertia's diagonal (``seed`` fixes the draw)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    gravity, inertia = np.zeros(robot.nq), np.zeros(robot.nq)
+    for q in rng.uniform(lo, hi, size=(samples, robot.nq)):
+        gravity = np.maximum(gravity, np.abs(robot.gravity(q)))
+        inertia = np.maximum(inertia, np.diag(robot.mass_matrix(q)))
+    tau = gravity + inertia * robot.velocity_limit / ACCELERATION_TIME
+    tau[3:] = np.maximum(tau[3:], WRIST_TORQUE_FLOOR)
+    return tau
 
 
 def _capsule_specs(model: pin.Model) -> list[CapsuleSpec]:

@@ -18,6 +18,7 @@ import numpy as np
 
 from escort.control.avoidance import Avoidance
 from escort.control.follower import FollowerController, TaskSpaceController
+from escort.control.inverse import DampedInverse
 from escort.control.joint_space import JointSpaceController
 from escort.control.leader import Leader
 from escort.control.objective import LookAt, Mirror, Objective, Offset
@@ -317,8 +318,24 @@ def build_field(av: schema.AvoidanceSpec, dt: float) -> RepulsiveField:
     )
 
 
-def build_avoidance(scenario: Scenario, follower: Robot, av: schema.AvoidanceSpec) -> Avoidance:
-    """The avoidance law of ``[avoidance]`` for the follower's law of ``[follower.controller]``."""
+def build_inverse(scenario: Scenario, follower: Robot) -> DampedInverse:
+    """The follower's singularity-robust inverse (``[follower.controller]`` damping keys; the
+    joint-space law maps its avoidance with the default one), shared by its two laws."""
+    c = scenario.spec.follower.controller
+    rows = 2 if follower.planar else 6
+    try:
+        if isinstance(c, schema.TaskSpaceSpec):
+            return DampedInverse(c.damping, c.singular_region, c.singular_damping, rows=rows)
+        return DampedInverse(rows=rows)
+    except ControlError as exc:
+        raise scenario.fail(["follower", "controller"], str(exc)) from exc
+
+
+def build_avoidance(
+    scenario: Scenario, follower: Robot, av: schema.AvoidanceSpec, inverse: DampedInverse
+) -> Avoidance:
+    """The avoidance law of ``[avoidance]`` for the follower's law of ``[follower.controller]``,
+    mapping through the follower law's ``inverse``."""
     limits = None
     if av.joint_limits:
         limits = JointLimitField(
@@ -331,21 +348,16 @@ def build_avoidance(scenario: Scenario, follower: Robot, av: schema.AvoidanceSpe
     c = scenario.spec.follower.controller
     task = isinstance(c, schema.TaskSpaceSpec)
     if isinstance(c, schema.TaskSpaceSpec):
-        kdo, damping, use_gamma, gamma_acceleration = (
-            c.kdo,
-            c.damping,
-            c.gamma,
-            c.gamma_acceleration,
-        )
+        kdo, use_gamma, gamma_acceleration = c.kdo, c.gamma, c.gamma_acceleration
     else:  # the joint-space law (5.21): no gamma, no orientation loop
-        kdo, damping, use_gamma, gamma_acceleration = c.kd, 1e-3, False, False
+        kdo, use_gamma, gamma_acceleration = c.kd, False, False
     return Avoidance(
         build_field(av, scenario.spec.scenario.dt),
         whole_robot=av.whole_robot,
         kd=c.kd,
         kdo=kdo,
         dt=scenario.spec.scenario.dt,
-        damping=damping,
+        inverse=inverse,
         use_gamma=use_gamma,
         gamma_acceleration=gamma_acceleration,
         joint_limits=limits,
@@ -376,9 +388,14 @@ def reference_projection(
 
 
 def build_controller(
-    scenario: Scenario, follower: Robot, obstacles: list[Obstacle], torque_limits: np.ndarray
+    scenario: Scenario,
+    follower: Robot,
+    obstacles: list[Obstacle],
+    torque_limits: np.ndarray,
+    inverse: DampedInverse,
 ) -> FollowerController:
-    """The follower's law of ``[follower.controller]`` for the plant's ``torque_limits``."""
+    """The follower's law of ``[follower.controller]`` for the plant's ``torque_limits``,
+    with the damped ``inverse`` of :func:`build_inverse`."""
     spec = scenario.spec.follower.controller
     try:
         if isinstance(spec, schema.TaskSpaceSpec):
@@ -387,9 +404,9 @@ def build_controller(
                 spec.kd,
                 spec.kpo,
                 spec.kdo,
-                damping=spec.damping,
-                singular_region=spec.singular_region,
-                singular_extra=spec.singular_damping,
+                inverse=inverse,
+                posture_kp=spec.posture_kp,
+                posture_kd=spec.posture_kd,
                 planar=follower.planar,
                 torque_limits=torque_limits,
             )
@@ -472,13 +489,15 @@ def build(scenario: Scenario) -> Parts:
     q0 = initial_configuration(scenario, "follower", follower, first_pose)
     obstacles: list[Obstacle] = []
     avoidance = None
+    inverse = build_inverse(scenario, follower)
     if spec.obstacles or spec.avoidance is not None:
         av = spec.avoidance or schema.AvoidanceSpec()
         obstacles = build_obstacles(scenario)
         world, judge = build_world(
             scenario, follower, q0, obstacles, None if leader is None else leader.robot
         )
-        avoidance = AvoidanceParts(av, world, build_avoidance(scenario, follower, av), judge)
+        law = build_avoidance(scenario, follower, av, inverse)
+        avoidance = AvoidanceParts(av, world, law, judge)
     plant = build_plant(scenario, "follower", follower)
     return Parts(
         scenario=scenario,
@@ -487,7 +506,7 @@ def build(scenario: Scenario) -> Parts:
         follower=follower,
         follower_plant=plant,
         q0_follower=q0,
-        controller=build_controller(scenario, follower, obstacles, plant.torque_limits),
+        controller=build_controller(scenario, follower, obstacles, plant.torque_limits, inverse),
         leader=leader,
         reference=reference,
         avoidance=avoidance,

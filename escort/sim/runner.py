@@ -4,7 +4,8 @@
 stepped, judged and logged at every control step, with a progress bar for long runs),
 writes the run directory (unless ``out_dir=False``) and returns a :class:`Result`. Ctrl-C
 ends the run cleanly: the log and summary of what was simulated are still written. A
-non-finite or diverging state stops the run, says where, and keeps the log.
+non-finite, diverging, over-speed or out-of-limits state stops the run, says where, and keeps
+the log (:mod:`escort.sim.watchdog`).
 """
 
 from __future__ import annotations
@@ -25,14 +26,11 @@ from escort.sim.loop import Simulation
 from escort.sim.scenario import Scenario
 from escort.sim.scene import scene_description
 from escort.sim.summary import RunStats, summarize
+from escort.sim.watchdog import DIVERGED_SPEED2, Watchdog
 
 __all__ = ["DIVERGED_SPEED2", "Result", "Simulation", "run", "simulate", "write_files"]
 
 _NOTHING_JUDGED = np.zeros((0, 0))
-
-#: |dq|^2 [rad^2/s^2] beyond which the follower's integration is taken as diverged: no
-#: manipulator turns at 1e4 rad/s, and stopping there keeps the arithmetic finite.
-DIVERGED_SPEED2 = 1e8
 
 
 @dataclass
@@ -100,6 +98,7 @@ def simulate(
     recorder, fields = run_log.recorder(run_log.Layout.of(sim), n_samples)
     stats = RunStats(n_steps + 1, sim.follower.nq, sim.world is not None)
     progress = _Progress(n_steps + 1, scenario.name, console, not quiet)
+    watchdog = Watchdog(sim.follower, sim.q_f)
     stop_reason = ""
     wall_start = time.perf_counter()
     try:
@@ -123,15 +122,14 @@ def simulate(
             if k == n_steps:
                 progress.update(k + 1, t)  # every step done: the bar ends at 100 %
                 break
-            with np.errstate(over="ignore", invalid="ignore"):  # divergence is caught below
+            with np.errstate(over="ignore", invalid="ignore"):  # the watchdog judges
                 sim.advance(step)
-                speed2 = float(sim.dq_f @ sim.dq_f)
-            if not speed2 < DIVERGED_SPEED2:  # also False for NaN and inf
-                stats.nan_steps += 1
-                what = "non-finite" if not math.isfinite(speed2) else "diverging (|dq| > 1e4 rad/s)"
-                raise SimulationError(
-                    f"the follower's state became {what} after t = {t:.4f} s (step {k})"
-                )
+            try:
+                watchdog.check(sim.q_f, sim.dq_f, t + sim.dt, k)
+            except SimulationError:
+                if not np.all(np.isfinite(sim.dq_f)) or not np.all(np.isfinite(sim.q_f)):
+                    stats.nan_steps += 1
+                raise
             if k % 200 == 0:
                 progress.update(k + 1, t)
     except KeyboardInterrupt:

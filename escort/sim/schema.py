@@ -11,6 +11,8 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
 
+from escort.control.follower import POSTURE_KD, POSTURE_KP
+from escort.control.inverse import EXTRA, REGION
 from escort.spatial import quaternion_matrix, rpy_matrix
 
 
@@ -180,10 +182,16 @@ class TaskSpaceSpec(Strict):
         default=1e-3, ge=0.0, description="damping factor k of J^T (J J^T + k^2 I)^-1"
     )
     singular_region: float = Field(
-        default=0.0, ge=0.0, description="smallest singular value below which damping grows"
+        default=REGION, ge=0.0, description="smallest singular value below which damping grows"
     )
     singular_damping: float = Field(
-        default=0.0, ge=0.0, description="largest extra damping factor at a singularity"
+        default=EXTRA, ge=0.0, description="largest extra damping factor at a singularity"
+    )
+    posture_kp: float = Field(
+        default=POSTURE_KP, ge=0.0, description="1/s^2, the posture term the task leaves free"
+    )
+    posture_kd: float = Field(
+        default=POSTURE_KD, ge=0.0, description="1/s, the joint damping the task leaves free"
     )
     gamma: bool = Field(default=False, description="the curvature feed-forward term (6.47)")
     gamma_acceleration: bool = Field(

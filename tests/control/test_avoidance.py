@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 
 from escort.control.avoidance import Avoidance
+from escort.control.inverse import DampedInverse
 from escort.control.repulsion import DistanceField, RepulsiveField
 from escort.control.tracking import TrackingError
 from escort.robots import kr16, planar_elbow
 from escort.sensing.contacts import Contacts
+
+#: J^-1 itself (no damping), for comparisons with closed forms at regular configurations.
+EXACT = DampedInverse(0.0, 0.0, 0.0)
 
 
 class Constant(RepulsiveField):
@@ -46,7 +50,13 @@ def test_example_5_35_the_mapped_sum_is_not_the_raw_sum():
     tool = kin.x
     c = contacts([elbow, tool], [[0, -1, 0], [0, 1, 0]], [0, 1])
     avoid = Avoidance(
-        Constant(1.0), whole_robot=True, kd=10, kdo=10, dt=1e-3, damping=0.0, planar=True
+        Constant(1.0),
+        whole_robot=True,
+        kd=10,
+        kdo=10,
+        dt=1e-3,
+        inverse=DampedInverse(0.0, 0.0, 0.0, rows=2),
+        planar=True,
     )
     out = avoid.compute(kin, c, TrackingError(np.zeros(3), np.zeros(3), None))
     np.testing.assert_allclose(out.W[:2], [0.5, 0.5], atol=1e-12)
@@ -67,7 +77,7 @@ def test_a_force_at_the_tool_maps_to_itself():
     F = np.array([0.3, -0.4, 0.5])
     c = contacts([kin.x], [F / np.linalg.norm(F)], [-1])
     avoid = Avoidance(
-        Constant(np.linalg.norm(F)), whole_robot=True, kd=10, kdo=10, dt=1e-3, damping=0.0
+        Constant(np.linalg.norm(F)), whole_robot=True, kd=10, kdo=10, dt=1e-3, inverse=EXACT
     )
     out = avoid.compute(kin, c, TrackingError(np.zeros(3), np.zeros(3), None))
     np.testing.assert_allclose(out.W, [*F, 0, 0, 0], atol=1e-12)
@@ -83,7 +93,7 @@ def test_a_force_on_the_forearm_gives_an_apparent_torque():
     kin = robot.kinematics(q, np.zeros(6))
     point = kin.capsules[2].mean(axis=0)
     c = contacts([point], [[0, 0, 1]], [2])
-    avoid = Avoidance(Constant(1.0), whole_robot=True, kd=10, kdo=10, dt=1e-3, damping=0.0)
+    avoid = Avoidance(Constant(1.0), whole_robot=True, kd=10, kdo=10, dt=1e-3, inverse=EXACT)
     from escort.control.orientation import OrientationError
 
     orientation = OrientationError(kin.R, np.zeros(3), kin.R, np.zeros(3))

@@ -5,12 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from escort.control.follower import (
-    TaskSpaceController,
-    damped_solve,
-    singular_damping,
-    variably_damped_solve,
-)
+from escort.control.follower import TaskSpaceController
+from escort.control.inverse import DampedInverse
 from escort.errors import ControlError
 from escort.robots import kr16, planar_elbow
 from escort.sim.plant import Plant
@@ -38,7 +34,7 @@ def test_zero_correction_when_the_task_is_met(rng):
     """Reference = current pose, twist and the natural (ddq = 0) acceleration: ddq = 0 and
     u = C dq + G, so the plant's acceleration is zero."""
     robot = kr16()
-    controller = TaskSpaceController(100, 20, 100, 20, damping=0.0)
+    controller = TaskSpaceController(100, 20, 100, 20, damping=0.0, singular_region=0.0)
     plant = Plant(robot)
     for _ in range(20):
         q, dq = random_state(rng, robot)
@@ -54,7 +50,7 @@ def test_feedback_linearization_gives_the_commanded_task_acceleration(rng):
     """u = M J^-1 (U - Jdot dq) + C dq + G makes J ddq + Jdot dq = U exactly (no damping):
     the form of (5.5)/(5.9) with C dq and M, not the printed G dq (5.5) or M^-1 (6.20)."""
     robot = kr16()
-    controller = TaskSpaceController(100, 20, 100, 20, damping=0.0)
+    controller = TaskSpaceController(100, 20, 100, 20, damping=0.0, singular_region=0.0)
     plant = Plant(robot)
     for _ in range(30):
         q, dq = random_state(rng, robot)
@@ -78,7 +74,7 @@ def test_feedback_linearization_gives_the_commanded_task_acceleration(rng):
 
 def test_damped_inverse_only_matters_near_singularities(rng):
     robot = kr16()
-    exact = TaskSpaceController(100, 20, 100, 20, damping=0.0)
+    exact = TaskSpaceController(100, 20, 100, 20, damping=0.0, singular_region=0.0)
     damped = TaskSpaceController(100, 20, 100, 20)  # k = 1e-3, chapter 7
     q = np.array([0.2, -0.9, 1.1, 0.3, 0.9, 0.1])
     kin = robot.kinematics(q, np.zeros(6))
@@ -94,41 +90,10 @@ def test_damped_inverse_only_matters_near_singularities(rng):
     assert np.all(np.isfinite(out.tau))
 
 
-def test_singular_damping_is_zero_outside_its_region_and_bounds_the_gain():
-    J = np.diag([1.0, 0.5, 0.2, 1e-4, 1.0, 1.0])
-    assert singular_damping(np.eye(6) * 0.01, region=0.05, extra=0.1) == 0.0  # sigma = 0.1
-    lam2 = singular_damping(J @ J.T, region=0.05, extra=0.1)
-    assert lam2 == pytest.approx(0.01 * (1 - 1e-8 / 0.0025))
-    # the damped gain sigma / (sigma^2 + lambda^2) of the smallest direction is bounded
-    # by 1 / (2 lambda) whatever sigma is
-    for sigma in [1e-8, 1e-4, 1e-2, 0.04]:
-        Js = np.diag([1.0, 1.0, 1.0, sigma, 1.0, 1.0])
-        lam2 = singular_damping(Js @ Js.T, region=0.05, extra=0.1)
-        assert sigma / (sigma**2 + lam2) <= 1 / (2 * np.sqrt(lam2)) * (1 + 1e-12)
-
-
-def test_variable_damping_bounds_the_gain_along_the_lost_direction():
-    """Along the smallest singular direction the plain damped inverse amplifies by
-    sigma / (sigma^2 + k^2), up to 1 / (2 k) = 500 when sigma = k; the variable one by at
-    most 1 / (2 lambda) = 10."""
-    robot = kr16()
-    kin = robot.kinematics(np.array([0.2, -0.9, 1.1, 0.3, 2e-3, 0.1]), np.zeros(6))
-    U, sigma, _ = np.linalg.svd(kin.J)
-    assert 5e-4 < sigma[-1] < 2e-3
-    assert sigma[-2] > 0.05
-    b = U[:, -1]
-    plain = damped_solve(kin.J, b, 1e-6 * np.eye(6))
-    variable = variably_damped_solve(kin.J, b, 1e-3, 0.05, 0.05)
-    lam2 = 1e-6 + singular_damping(kin.J @ kin.J.T, 0.05, 0.05)
-    assert np.linalg.norm(plain) == pytest.approx(sigma[-1] / (sigma[-1] ** 2 + 1e-6))
-    assert np.linalg.norm(plain) > 400
-    assert np.linalg.norm(variable) <= 1 / (2 * np.sqrt(lam2)) * (1 + 1e-9)
-
-
 def test_variable_damping_leaves_regular_configurations_alone(rng):
     robot = kr16()
-    plain = TaskSpaceController(100, 20, 100, 20)
-    variable = TaskSpaceController(100, 20, 100, 20, singular_region=0.05, singular_extra=0.05)
+    plain = TaskSpaceController(100, 20, 100, 20, singular_region=0.0)
+    variable = TaskSpaceController(100, 20, 100, 20)  # the default: variable damping
     regular = robot.kinematics(np.array([0.2, -0.9, 1.1, 0.3, 0.9, 0.1]), np.zeros(6))
     assert np.linalg.svd(regular.J, compute_uv=False).min() > 0.05
     ref = random_reference(rng, regular)
@@ -165,7 +130,9 @@ def test_position_error_decays_as_the_linear_system_says(robot_factory):
     shrink in proportion to dt."""
     robot = robot_factory()
     kp, kd = 100.0, 20.0
-    controller = TaskSpaceController(kp, kd, 100.0, 20.0, damping=0.0, planar=robot.planar)
+    controller = TaskSpaceController(
+        kp, kd, 100.0, 20.0, damping=0.0, singular_region=0.0, planar=robot.planar
+    )
     q0 = robot.home + (0.1 if robot.planar else np.deg2rad([5, -5, 5, 0, 30, 0]))
     q_target = q0 + (0.15 if robot.planar else np.deg2rad([3, 4, -3, 2, 3, -2]))
     T_ref = robot.fk(q_target)

@@ -193,3 +193,16 @@ def test_ik_round_trip(robot, rng):
         rows = robot.task_rows
         for s in sols:
             assert np.max(np.abs(pose_log(T, robot.fk(s.q))[rows])) < 1e-9
+
+
+def test_the_kr16_torque_limits_are_the_stated_estimate():
+    """docs/robots.md: hold the arm anywhere, reach the rated speed in 0.3 s, a wrist floor."""
+    from escort.robots.kuka_kr16 import EFFORT, torque_estimate
+
+    robot = ROBOTS["kr16"]()
+    np.testing.assert_array_equal(robot.effort_limit, EFFORT)
+    np.testing.assert_allclose(torque_estimate(robot), EFFORT, atol=0.5)
+    # the gravity torque is within the limits at every configuration tried
+    rng = np.random.default_rng(11)
+    for q in rng.uniform(np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi), (200, 6)):
+        assert np.all(np.abs(robot.gravity(q)) < robot.effort_limit)
