@@ -14,17 +14,22 @@ HalfSpace (3-D or planar)             Halfspace(n, d): the solid n . x <= d, as 
 Cylinder                              Cylinder(r, 2 half_length)
 Capsule (3-D)                         Capsule(r, |p1 - p0|) on the p0-p1 axis
 Union of the above                    the minimum over its pieces
+Superellipsoid, Intersection (3-D)    Convex: a polytope holding the shape, within 1 mm
 ====================================  ===========================================
 
 ``L`` is :data:`~escort.geometry.estimator.PRISM_HALF_LENGTH` (planar prisms are long, not
-infinite). Superellipsoids, planar ellipses and stadiums, and R-function intersections have no
-exact coal counterpart: :class:`ExactDistance` raises :class:`~escort.errors.ShapeError` for
-them. The robot's segments are coal capsules. Coal reports a negative distance (the EPA
-penetration depth) for overlapping shapes.
+infinite). Superellipsoids and R-function intersections (and intersections inside unions, or
+unions inside intersections, split into convex pieces) have no coal primitive: they become
+:mod:`escort.geometry.mesh`'s conservative polytopes, so their distances are lower bounds,
+short of the true ones by at most the polytope's ``error_bound`` (1 mm by default). Planar
+ellipses, stadiums and superellipses have no coal counterpart: :class:`ExactDistance` raises
+:class:`~escort.errors.ShapeError` for them. The robot's segments are coal capsules. Coal
+reports a negative distance (the EPA penetration depth) for overlapping shapes.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -34,9 +39,18 @@ import numpy as np
 from escort.errors import ShapeError
 from escort.geometry.base import Shape
 from escort.geometry.estimator import PRISM_HALF_LENGTH, Contacts
+from escort.geometry.mesh import convex_pieces, outer_polytope, polytope_to_coal
 from escort.geometry.obstacle import as_obstacles
 from escort.geometry.rfunctions import Intersection, Union
-from escort.geometry.shapes import Box, Capsule, Cylinder, Ellipsoid, HalfSpace, Sphere
+from escort.geometry.shapes import (
+    Box,
+    Capsule,
+    Cylinder,
+    Ellipsoid,
+    HalfSpace,
+    Sphere,
+    Superellipsoid,
+)
 
 __all__ = ["ExactDistance", "ExactResult", "to_coal"]
 
@@ -62,9 +76,21 @@ def _frame_z(u: np.ndarray) -> np.ndarray:
     )
 
 
+@functools.lru_cache(maxsize=64)
+def _meshed(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.ndarray]]:
+    """The conservative polytopes (escort.geometry.mesh) of ``shape``'s convex pieces, built
+    once per shape object (a run's judge, pre-flight check and exact backend share them)."""
+    return [
+        (polytope_to_coal(outer_polytope(piece)), np.eye(3), np.zeros(3))
+        for piece in convex_pieces(shape)
+    ]
+
+
 def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.ndarray]]:
     """coal geometries ``(geometry, R, p)`` (placement in the shape frame) whose union is
-    ``shape``; raises :class:`ShapeError` if coal cannot represent it exactly."""
+    ``shape``: coal primitives, or conservative polytopes for 3-D superellipsoids and
+    intersections (module docstring); raises :class:`ShapeError` if coal cannot represent
+    it (planar ellipses, stadiums and superellipses)."""
     if isinstance(shape, Union):
         out = []
         for piece in shape.pieces():
@@ -73,10 +99,8 @@ def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.n
     if isinstance(shape, Intersection):
         if len(shape.shapes) == 1:
             return to_coal(shape.shapes[0])
-        raise ShapeError(
-            "coal has no R-function intersection: use the distance estimator, "
-            "or a Box/Cylinder primitive"
-        )
+        if shape.dim == 3:
+            return _meshed(shape)
     L = PRISM_HALF_LENGTH
     if isinstance(shape, Sphere):
         if shape.dim == 3:
@@ -98,6 +122,8 @@ def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.n
                 shape.center.copy(),
             )
         ]
+    if isinstance(shape, Superellipsoid) and shape.dim == 3:
+        return _meshed(shape)
     if isinstance(shape, Capsule) and shape.dim == 3:
         mid = 0.5 * (shape.p0 + shape.p1)
         if shape.length < 1e-12:

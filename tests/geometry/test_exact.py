@@ -15,10 +15,8 @@ from escort.geometry import (
     Ellipsoid,
     ExactDistance,
     HalfSpace,
-    Intersection,
     Obstacle,
     Sphere,
-    Superellipsoid,
     Union,
     to_coal,
 )
@@ -78,14 +76,14 @@ def test_unions_are_the_minimum_over_pieces(rng):
 @pytest.mark.parametrize(
     "shape",
     [
-        Superellipsoid([0, 0, 0], [1, 1, 1], 4.0),
-        Intersection(Sphere([0, 0, 0], 1.0), Box([0, 0, 0], [0.5, 0.5, 0.5])),
         Ellipsoid([0, 0], [1.0, 0.5]),
         Capsule([0, 0], [1, 0], 0.1),
     ],
-    ids=["superellipsoid", "intersection", "ellipse", "stadium"],
+    ids=["ellipse", "stadium"],
 )
 def test_shapes_coal_cannot_represent_raise(shape):
+    """Planar ellipses and stadiums (prisms without end) have no coal counterpart; 3-D
+    superellipsoids and intersections are meshed (tests/geometry/test_mesh.py)."""
     with pytest.raises(ShapeError, match=r"cannot represent|intersection"):
         ExactDistance([Obstacle(shape, name="weird")])
     with pytest.raises(ShapeError, match="weird"):
