@@ -260,6 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     opn = sub.add_parser("open", help="open a run's report", description=cmd_open.__doc__)
     opn.add_argument("run_dir", help="a run directory (holding log.npz)")
     opn.set_defaults(handler=cmd_open)
+
+    from escort.campaign.commands import add_parser as add_campaign_parser
+
+    add_campaign_parser(sub)
     return parser
 
 

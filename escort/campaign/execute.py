@@ -1,0 +1,258 @@
+"""A campaign on a Dask cluster: scenes as tasks, results streamed back, resumable.
+
+:func:`run_campaign` opens the campaign directory (escort.campaign.store), then
+
+1. generates the scenes it does not hold yet (each a task: escort.campaign.generator),
+2. runs the scenes without a result (each a task: escort.campaign.worker.run_scene),
+   writing each record as it arrives, under a progress bar (done, failed, collisions so
+   far, ETA),
+3. reruns the worst scenes that are not failures to keep their run directories
+   (the simulation is deterministic, so they are the same runs),
+4. writes the tables and the page (escort.campaign.page).
+
+Executors: an embedded ``distributed.LocalCluster`` with one single-threaded worker process
+per core (``workers`` to choose), an existing cluster (``scheduler`` = its address, e.g.
+``tcp://host:8786``), or ``serial`` (this process, no Dask: for references and debugging).
+A scene that raises, diverges or times out is a record; Ctrl-C stops the campaign with
+every finished record kept, and the next run resumes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from escort import __version__
+from escort.campaign.generator import GeneratedScene, generate_scene, scene_stem
+from escort.campaign.spec import Campaign
+from escort.campaign.store import CampaignStore
+from escort.campaign.worker import SceneTask, run_scene
+from escort.errors import EscortError
+
+__all__ = ["CampaignRun", "executor", "run_campaign"]
+
+#: Environment of the worker processes: numpy's BLAS single-threaded, one scene per core.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@dataclass
+class CampaignRun:
+    """What :func:`run_campaign` did: scenes generated and run now, and the page written."""
+
+    generated: int
+    ran: int
+    kept: int
+    page: Path
+
+
+class _Serial:
+    """Tasks one after another in this process."""
+
+    def map_unordered(self, fn: Callable, items: Iterable) -> Iterator:
+        for item in items:
+            yield item, fn(item)
+
+
+class _Dask:
+    """Tasks on a ``distributed`` client, yielded as they finish."""
+
+    def __init__(self, client) -> None:
+        self.client = client
+
+    def map_unordered(self, fn: Callable, items: Iterable) -> Iterator:
+        from distributed import as_completed
+
+        items = list(items)
+        futures = {self.client.submit(fn, item, pure=False, retries=0): item for item in items}
+        try:
+            for future in as_completed(futures):
+                item = futures[future]
+                try:
+                    yield item, future.result()
+                except Exception as exc:  # a worker died under the task (KilledWorker...)
+                    yield item, exc
+        finally:
+            for future in futures:
+                future.cancel()
+
+
+@contextlib.contextmanager
+def executor(scheduler: str | None = None, workers: int | None = None, serial: bool = False):
+    """The executor of the module docstring, torn down on exit."""
+    if serial:
+        yield _Serial()
+        return
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler, timeout="30s") as client:
+            yield _Dask(client)
+        return
+    n = workers or os.cpu_count() or 1
+    os.environ.update({k: os.environ.get(k, v) for k, v in WORKER_ENV.items()})
+    with (
+        LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield _Dask(client)
+
+
+def _generate(job: tuple) -> GeneratedScene | str:
+    """A generation task: the scene, or why the envelope had no draw for it."""
+    envelope, family, seed, index, duration = job
+    try:
+        return generate_scene(envelope, family, seed, index, duration)
+    except EscortError as exc:
+        return str(exc)
+
+
+def _progress(console: Console, quiet: bool) -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("failed {task.fields[failed]}, collisions {task.fields[collisions]}"),
+        TimeRemainingColumn(),
+        console=console,
+        disable=quiet,
+    )
+
+
+def _generation(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+    """Phase 1: the scenes the directory does not hold yet."""
+    missing = [i for i in range(campaign.n) if not store.has_scene(scene_stem(i))]
+    task = progress.add_task("generating", total=len(missing), failed=0, collisions="-")
+    failed = 0
+    jobs = [
+        (campaign.envelope, campaign.family, campaign.seed, i, campaign.duration) for i in missing
+    ]
+    for job, scene in ex.map_unordered(_generate, jobs):
+        if isinstance(scene, GeneratedScene):
+            store.write_scene(scene.stem, scene.text, scene.files, scene.params)
+        else:
+            failed += 1
+            store.write_result(
+                {
+                    "stem": scene_stem(job[3]),
+                    "params": {"family": job[1], "seed": job[2], "index": job[3]},
+                    "status": "rejected",
+                    "categories": ["generator: no draw inside the envelope"],
+                    "error": str(scene),
+                }
+            )
+        progress.update(task, advance=1, failed=failed)
+    return len(missing)
+
+
+def _tally(record: dict, counts: dict) -> None:
+    if record["status"] != "ok":
+        counts["failed"] += 1
+    if record["status"] == "collision":
+        counts["collisions"] += 1
+
+
+def _crash_record(task: SceneTask, exc: BaseException) -> dict:
+    return {
+        "stem": task.stem,
+        "params": task.params,
+        "status": "crashed",
+        "categories": ["crash"],
+        "error": f"the worker died: {type(exc).__name__}: {exc}",
+    }
+
+
+def _runs(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+    """Phase 2: every scene without a record, streamed into results/."""
+    stems = [scene_stem(i) for i in range(campaign.n)]
+    todo = [s for s in stems if store.has_scene(s) and not store.has_result(s)]
+    counts = {"failed": 0, "collisions": 0}
+    for record in store.records():
+        _tally(record, counts)
+    task = progress.add_task("running", total=len(todo), **counts)
+    tasks = []
+    for stem in todo:
+        text, extra, params = store.read_scene(stem)
+        tasks.append(
+            SceneTask(stem, text, extra, params, campaign.timeout_s, "failures", str(store.runs))
+        )
+    for scene_task, record in ex.map_unordered(run_scene, tasks):
+        if isinstance(record, BaseException):
+            record = _crash_record(scene_task, record)
+        store.write_result(record)
+        _tally(record, counts)
+        progress.update(task, advance=1, **counts)
+    return len(todo)
+
+
+#: Statuses whose run directory a campaign keeps (a timeout or a crash has none to keep).
+KEPT_STATUSES = ("collision", "diverged", "lost control")
+
+
+def _keep_worst(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+    """Phase 3: run directories of the worst scenes (escort.campaign.results.worst) and of
+    failures whose worker could not see the campaign directory; what the workers cannot
+    write is run here."""
+    from escort.campaign.results import worst
+
+    records = {r["stem"]: r for r in store.records()}
+    chosen = worst(list(records.values()), campaign.keep_worst)
+    chosen += [r for r in records.values() if r["status"] in KEPT_STATUSES]
+    wanted = {r["stem"]: r for r in chosen if not r.get("run_dir")}
+    task = progress.add_task("keeping runs", total=len(wanted), failed="-", collisions="-")
+    tasks = []
+    for stem in sorted(wanted):
+        text, extra, params = store.read_scene(stem)
+        tasks.append(
+            SceneTask(stem, text, extra, params, campaign.timeout_s, "always", str(store.runs))
+        )
+    kept, unseen = 0, []
+    for scene_task, again in ex.map_unordered(run_scene, tasks):
+        if isinstance(again, dict) and again.get("run_dir"):
+            store.write_result(records[scene_task.stem] | {"run_dir": again["run_dir"]})
+            kept += 1
+        elif isinstance(again, dict) and again["status"] not in ("timeout", "crashed"):
+            unseen.append(scene_task)
+        progress.update(task, advance=1)
+    for scene_task in unseen:  # workers without the directory: run here
+        again = run_scene(scene_task)
+        if again.get("run_dir"):
+            store.write_result(records[scene_task.stem] | {"run_dir": again["run_dir"]})
+            kept += 1
+    return kept
+
+
+def run_campaign(
+    campaign: Campaign,
+    out: Path | str,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    serial: bool = False,
+    console: Console | None = None,
+    quiet: bool = False,
+) -> CampaignRun:
+    """Run (or resume) ``campaign`` into the directory ``out`` (module docstring)."""
+    from escort.campaign.page import write_page
+
+    store = CampaignStore(out)
+    store.open(campaign.description() | {"n": campaign.n, "escort": __version__})
+    console = console or Console(stderr=True)
+    with executor(scheduler, workers, serial) as ex, _progress(console, quiet) as progress:
+        generated = _generation(store, campaign, ex, progress)
+        ran = _runs(store, campaign, ex, progress)
+        kept = _keep_worst(store, campaign, ex, progress)
+    page = write_page(store)
+    return CampaignRun(generated, ran, kept, page)

@@ -1,0 +1,394 @@
+"""The campaign's page, ``report.html``: self-contained (figures inlined as PNG), offline.
+
+:func:`write_page` writes the tables (escort.campaign.results) and the page: the campaign,
+the collision and divergence rates with 95 % confidence intervals (Wilson, and the exact
+Clopper-Pearson upper bound) for all scenes, per field and per follower and leader robot;
+the failure categories (collisions by body pair, divergences by cause, torque saturation,
+loader and generator rejections, timeouts, crashes); histograms of the minimum clearance,
+the RMS projected position error, the peak torque and the control step's time; collisions
+by obstacle speed (the stress family's figure of merit); the worst scenes and every failure,
+linked to their scene files and, where kept, their own reports.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import itertools
+import json
+import math
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from escort import run_dir as files
+from escort.campaign.intervals import clopper_pearson, wilson
+from escort.campaign.results import FAILED_STATUSES, worst, write_tables
+from escort.campaign.store import CampaignStore
+
+__all__ = ["rate_rows", "write_page"]
+
+STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 70em; color: #222; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+td.l { text-align: left; }
+h2 { margin-top: 1.8em; border-bottom: 1px solid #ddd; }
+img { max-width: 100%; }
+.small { color: #666; font-size: 0.9em; }
+"""
+
+
+def _esc(x) -> str:
+    return html.escape(str(x))
+
+
+def _table(header: list[str], rows: list[list], left: int = 1) -> str:
+    head = "".join(f"<th>{_esc(h)}</th>" for h in header)
+    body = []
+    for row in rows:
+        cells = [
+            f'<td class="l">{c}</td>' if i < left else f"<td>{c}</td>" for i, c in enumerate(row)
+        ]
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f} %"
+
+
+def _rate(k: int, n: int) -> str:
+    lo, hi = wilson(k, n)
+    _, cp_hi = clopper_pearson(k, n)
+    if n == 0:
+        return "-"
+    return f"{k} ({_pct(k / n)}; {_pct(lo)}-{_pct(hi)}; &le; {_pct(cp_hi)})"
+
+
+def _is_collision(r: dict) -> bool:
+    return any(c.startswith("collision") for c in r.get("categories", []))
+
+
+def _is_divergence(r: dict) -> bool:
+    return r["status"] == "diverged"
+
+
+def rate_rows(records: list[dict]) -> list[tuple[str, int, int, int, int]]:
+    """(group, scenes, collisions, divergences, failures) for all scenes, per field and per
+    follower and leader robot."""
+    groups: list[tuple[str, list[dict]]] = [("all scenes", records)]
+    for key, label in (("field", "field"), ("follower", "follower"), ("leader", "leader")):
+        values = sorted({str(r.get("params", {}).get(key)) for r in records})
+        for v in values:
+            groups.append((f"{label} {v}", [r for r in records if str(r["params"].get(key)) == v]))
+    return [
+        (
+            name,
+            len(rs),
+            sum(_is_collision(r) for r in rs),
+            sum(_is_divergence(r) for r in rs),
+            sum(r["status"] in FAILED_STATUSES for r in rs),
+        )
+        for name, rs in groups
+    ]
+
+
+def _figure(plot) -> str:
+    """An inline PNG <img> of a matplotlib figure drawn by ``plot(fig)``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(6.4, 3.4), dpi=90)
+    try:
+        plot(fig)
+        fig.tight_layout()
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png")
+    finally:
+        plt.close(fig)
+    data = base64.b64encode(buffer.getvalue()).decode()
+    return f'<img alt="figure" src="data:image/png;base64,{data}">'
+
+
+def _values(records: list[dict], key: str) -> np.ndarray:
+    out = []
+    for r in records:
+        v = r.get("summary", {}).get(key)
+        if isinstance(v, dict):
+            v = v.get("median")
+        if isinstance(v, int | float) and math.isfinite(v):
+            out.append(float(v))
+    return np.array(out)
+
+
+def _histogram(records, key, xlabel, log=False, split=None):
+    """A histogram figure of a summary field, one series per value of params[split]."""
+
+    def plot(fig):
+        ax = fig.add_subplot()
+        groups = {"all": records}
+        if split:
+            groups = {}
+            for r in records:
+                groups.setdefault(str(r["params"].get(split)), []).append(r)
+        data = {k: _values(v, key) for k, v in sorted(groups.items())}
+        data = {k: v[v > 0] if log else v for k, v in data.items()}
+        finite = [v for v in data.values() if len(v)]
+        if not finite:
+            ax.text(0.5, 0.5, "no data", ha="center", transform=ax.transAxes)
+            return
+        allv = np.concatenate(finite)
+        bins = (
+            np.geomspace(allv.min(), allv.max() * 1.0001, 40)
+            if log and allv.min() > 0
+            else np.linspace(allv.min(), allv.max() + 1e-12, 40)
+        )
+        for label, v in data.items():
+            ax.hist(v, bins=bins, alpha=0.6, label=f"{label} ({len(v)})")
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("scenes")
+        ax.legend(fontsize=8)
+
+    return _figure(plot)
+
+
+def _speed_figure(records):
+    """Collision rate by the scene's fastest obstacle speed (bins of 0.25 m/s)."""
+
+    def plot(fig):
+        ax = fig.add_subplot()
+        speeds = np.array([r["params"].get("max_obstacle_speed_mps", 0.0) for r in records])
+        hit = np.array([_is_collision(r) for r in records])
+        edges = np.arange(0.0, max(speeds.max(initial=0.0), 0.25) + 0.25, 0.25)
+        centers, rates, lows, highs = [], [], [], []
+        for a, b in itertools.pairwise(edges):
+            inside = (speeds >= a) & (speeds < b)
+            n, k = int(inside.sum()), int(hit[inside].sum())
+            if n:
+                lo, hi = wilson(k, n)
+                centers.append((a + b) / 2)
+                rates.append(k / n)
+                lows.append(k / n - lo)
+                highs.append(hi - k / n)
+        ax.errorbar(centers, rates, yerr=[lows, highs], fmt="o", capsize=3)
+        ax.set_xlabel("fastest obstacle of the scene [m/s]")
+        ax.set_ylabel("collision rate (95 % Wilson)")
+        ax.set_ylim(-0.02, 1.02)
+
+    return _figure(plot)
+
+
+def _highest_safe_speed(records) -> str:
+    speeds = sorted({round(r["params"].get("max_obstacle_speed_mps", 0.0), 2) for r in records})
+    hit = [r["params"].get("max_obstacle_speed_mps", 0.0) for r in records if _is_collision(r)]
+    first_hit = min(hit, default=math.inf)
+    safe = [s for s in speeds if s < first_hit]
+    if not safe:
+        return "none: the slowest scene collided"
+    return f"{max(safe):.2f} m/s (every scene whose fastest obstacle was slower had no collision)"
+
+
+def _categories(records: list[dict]) -> str:
+    counts = Counter(c for r in records for c in r.get("categories", []))
+    kinds: dict[str, Counter] = {
+        "collision": Counter(),
+        "divergence": Counter(),
+        "other": Counter(),
+    }
+    for c, n in counts.items():
+        kind = c.split(":", 1)[0] if c.split(":", 1)[0] in kinds else "other"
+        kinds[kind][c.split(": ", 1)[1] if kind != "other" else c] += n
+    out = []
+    pairs = _collision_kinds(records)
+    out.append("<h3>Collisions by body pair</h3>")
+    out.append(
+        _table(
+            ["follower body / other body", "scenes"], [[_esc(k), v] for k, v in pairs.most_common()]
+        )
+    )
+    out.append(
+        _table(
+            ["pair (by name)", "scenes"],
+            [[_esc(k), v] for k, v in kinds["collision"].most_common(30)],
+        )
+    )
+    out.append("<h3>Divergences by cause</h3>")
+    out.append(
+        _table(["cause", "scenes"], [[_esc(k), v] for k, v in kinds["divergence"].most_common()])
+    )
+    out.append("<h3>Other categories</h3>")
+    out.append(
+        _table(["category", "scenes"], [[_esc(k), v] for k, v in kinds["other"].most_common()])
+    )
+    return "\n".join(out)
+
+
+def _collision_kinds(records: list[dict]) -> Counter:
+    """Collisions by (follower capsule, kind of the other body: obstacle shape kind, leader
+    link, self), one count per scene and kind."""
+    out: Counter = Counter()
+    for r in records:
+        kinds = set()
+        for c in r.get("categories", []):
+            if not c.startswith("collision: "):
+                continue
+            mine, other = c[len("collision: ") :].split(" / ", 1)
+            if other.endswith("(self)"):
+                other = "itself"
+            elif other.startswith("leader "):
+                other = "the leader"
+            else:
+                other = other.rsplit(" ", 1)[0]  # obstacle names are "<kind> <index>"
+            kinds.add(f"{mine} / {other}")
+        out.update(kinds)
+    return out
+
+
+def _generator_table(store: CampaignStore, records: list[dict]) -> str:
+    reasons: Counter = Counter()
+    for r in records:
+        raw = r.get("params", {}).get("generator_rejection_reasons")
+        if raw:
+            reasons.update(json.loads(raw) if isinstance(raw, str) else raw)
+    if not reasons:
+        return "<p>No draw was rejected.</p>"
+    return _table(
+        ["reason a draw was redrawn", "draws"], [[_esc(k), v] for k, v in reasons.most_common()]
+    )
+
+
+def _link(store: CampaignStore, stem: str) -> str:
+    scene = f'<a href="scenes/{stem}.toml">{stem}</a>'
+    if (store.runs / stem / "report.html").is_file():
+        scene += f' (<a href="runs/{stem}/report.html">report</a>)'
+    return scene
+
+
+def _fmt(v, digits=4) -> str:
+    return f"{v:.{digits}g}" if isinstance(v, int | float) and v is not None else "-"
+
+
+def _scene_rows(store, records):
+    rows = []
+    for r in records:
+        s = r.get("summary", {})
+        rows.append(
+            [
+                _link(store, r["stem"]),
+                _esc(r["status"]),
+                _esc(r["params"].get("follower", "")),
+                _esc(r["params"].get("field", "")),
+                _fmt(s.get("min_clearance_m")),
+                _fmt(s.get("rms_projected_position_error_m")),
+                _esc("; ".join(r.get("categories", []))[:160]),
+            ]
+        )
+    return rows
+
+
+def _rates_section(records) -> str:
+    rows = [
+        [_esc(name), n, _rate(c, n), _rate(d, n), _rate(f, n)]
+        for name, n, c, d, f in rate_rows(records)
+    ]
+    return _table(["scenes", "n", "collisions", "divergences", "any failure"], rows)
+
+
+def _header(campaign: dict, records: list[dict]) -> str:
+    env = campaign["envelope"]
+    wall = sum(r.get("wall_s", 0.0) or 0.0 for r in records)
+    facts = [
+        ("family", campaign["family"]),
+        ("seed", campaign["seed"]),
+        ("scenes finished", f"{len(records)} of {campaign['n']}"),
+        ("simulated per scene", f"{campaign['duration']:g} s"),
+        ("scene wall time, summed over workers", f"{wall / 3600:.2f} h"),
+        ("followers / leaders", f"{', '.join(env['followers'])} / {', '.join(env['leaders'])}"),
+        ("obstacles per scene", f"{env['obstacles'][0]}-{env['obstacles'][1]}"),
+        ("fastest obstacle", f"{env['max_speed_mps']:g} m/s"),
+        ("escort", campaign.get("escort", "")),
+    ]
+    return _table(["", ""], [[_esc(k), _esc(v)] for k, v in facts], left=2)
+
+
+def write_page(store: CampaignStore) -> Path:
+    """results.csv, results.jsonl and report.html of a campaign directory; the page's path."""
+    campaign = store.campaign()
+    records = store.records()
+    write_tables(store, records)
+    ran = [r for r in records if "summary" in r]
+    failures = [r for r in records if r["status"] in FAILED_STATUSES]
+    parts = [
+        f"<h1>escort campaign: {_esc(campaign['family'])}, seed {campaign['seed']}</h1>",
+        _header(campaign, records),
+        "<h2>Rates</h2>",
+        '<p class="small">Each cell: scenes with the event (rate; 95 % Wilson interval; '
+        "&le; the exact 95 % Clopper-Pearson upper bound). Collisions are any exact "
+        "clearance &le; 0 (obstacles, the leader's links, the follower itself); divergences "
+        "are runs escort stopped (a non-finite or diverging state); failures add lost "
+        "control, timeouts, crashes and rejections.</p>",
+        _rates_section(records),
+        "<h2>Failure categories</h2>",
+        _categories(records),
+        "<h3>Draws the generator redrew</h3>",
+        _generator_table(store, records),
+        "<h2>Distributions</h2>",
+        _histogram(ran, "min_clearance_m", "minimum exact clearance [m]", split="status"),
+        _histogram(
+            ran,
+            "rms_projected_position_error_m",
+            "RMS projected position error [m]",
+            log=True,
+            split="follower",
+        ),
+        _histogram(ran, "max_torque_nm", "peak follower torque [N m]", log=True, split="follower"),
+        _histogram(ran, "control_step_us", "median control step [us]", log=True, split="follower"),
+        "<h2>Collisions by obstacle speed</h2>",
+        f"<p>Highest fastest-obstacle speed with no collision: "
+        f"{_esc(_highest_safe_speed(ran))}.</p>",
+        _speed_figure(ran),
+        "<h2>Worst scenes that did not fail</h2>",
+        _table(
+            [
+                "scene",
+                "status",
+                "follower",
+                "field",
+                "min clearance [m]",
+                "RMS P e [m]",
+                "categories",
+            ],
+            _scene_rows(store, worst(records, campaign.get("keep_worst", 10))),
+        ),
+        f"<h2>Failures ({len(failures)})</h2>",
+        _table(
+            [
+                "scene",
+                "status",
+                "follower",
+                "field",
+                "min clearance [m]",
+                "RMS P e [m]",
+                "categories",
+            ],
+            _scene_rows(store, failures),
+        ),
+        '<p class="small">Each scene is an ordinary scenario file: <code>escort run '
+        "scenes/STEM.toml</code> reproduces it. Tables: results.csv, results.jsonl.</p>",
+    ]
+    page = (
+        '<!DOCTYPE html>\n<html><head><meta charset="utf-8">'
+        f"<title>escort campaign {_esc(campaign['family'])} {campaign['seed']}</title>"
+        f"<style>{STYLE}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n"
+    )
+    path = store.root / "report.html"
+    files.write_atomic(path, page)
+    return path

@@ -1,0 +1,102 @@
+"""The campaign directory: what it holds and how it is written (docs/campaign.md).
+
+    DIR/
+      campaign.json          the campaign: family, envelope, seed, count, duration, ...
+      scenes/scene-0007.toml every scene, an ordinary scenario file (escort run FILE)
+      scenes/scene-0007.csv  files a scene needs beside it (a recorded trajectory)
+      scenes/scene-0007.json its parameters and the names of those files
+      results/scene-0007.json one record per finished scene (escort.campaign.worker)
+      runs/scene-0007/       run directories of the failures and the worst scenes
+      results.csv, results.jsonl, report.html   the tables and the page
+
+Every file goes through :func:`escort.run_dir.write_atomic`, so an interrupted campaign
+leaves whole files only; a scene with a record is finished, and a rerun skips it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from escort import run_dir as files
+from escort.errors import RunDirError
+
+__all__ = ["CampaignStore"]
+
+#: What marks a directory as a campaign escort wrote.
+CAMPAIGN_FILE = "campaign.json"
+
+
+class CampaignStore:
+    """A campaign directory ``root`` (module docstring)."""
+
+    def __init__(self, root: Path | str) -> None:
+        self.root = Path(root)
+        self.scenes = self.root / "scenes"
+        self.results = self.root / "results"
+        self.runs = self.root / "runs"
+
+    def open(self, campaign: dict) -> None:
+        """Create the directory for ``campaign`` (a dict, JSON-able), or check that the one
+        there is the same campaign (same family, envelope, seed and duration; the count may
+        grow). Raises :class:`RunDirError` naming the directory otherwise."""
+        if self.root.exists() and not self.root.is_dir():
+            raise RunDirError(f"{self.root}: not a directory")
+        marker = self.root / CAMPAIGN_FILE
+        if self.root.is_dir() and any(self.root.iterdir()) and not marker.is_file():
+            raise RunDirError(
+                f"{self.root}: holds files but no {CAMPAIGN_FILE}; not a campaign directory "
+                "(give a new or empty one)"
+            )
+        if marker.is_file():
+            old = json.loads(marker.read_text())
+            same = {k: v for k, v in old.items() if k not in ("n", "escort")}
+            new = {k: v for k, v in campaign.items() if k not in ("n", "escort")}
+            if same != new:
+                changed = sorted(k for k in set(same) | set(new) if same.get(k) != new.get(k))
+                raise RunDirError(
+                    f"{self.root}: holds another campaign (differs in {', '.join(changed)}); "
+                    "give a new directory to run this one"
+                )
+            campaign = old | {"n": max(int(old["n"]), int(campaign["n"]))}
+        for d in (self.root, self.scenes, self.results, self.runs):
+            d.mkdir(parents=True, exist_ok=True)
+        files.save_json(marker, campaign)
+
+    def campaign(self) -> dict:
+        marker = self.root / CAMPAIGN_FILE
+        if not marker.is_file():
+            raise RunDirError(f"{self.root}: not a campaign directory (no {CAMPAIGN_FILE})")
+        return json.loads(marker.read_text())
+
+    def scene_path(self, stem: str) -> Path:
+        return self.scenes / f"{stem}.toml"
+
+    def has_scene(self, stem: str) -> bool:
+        return self.scene_path(stem).is_file()
+
+    def write_scene(self, stem: str, text: str, extra: dict[str, str], params: dict) -> None:
+        for name, content in extra.items():
+            files.write_atomic(self.scenes / name, content)
+        files.save_json(self.scenes / f"{stem}.json", {"params": params, "files": sorted(extra)})
+        files.write_atomic(self.scene_path(stem), text)  # last: the scene is whole
+
+    def read_scene(self, stem: str) -> tuple[str, dict[str, str], dict]:
+        """(text, extra files, params) of a written scene."""
+        text = self.scene_path(stem).read_text()
+        sidecar = json.loads((self.scenes / f"{stem}.json").read_text())
+        extra = {name: (self.scenes / name).read_text() for name in sidecar["files"]}
+        return text, extra, sidecar["params"]
+
+    def result_path(self, stem: str) -> Path:
+        return self.results / f"{stem}.json"
+
+    def has_result(self, stem: str) -> bool:
+        return self.result_path(stem).is_file()
+
+    def write_result(self, record: dict) -> None:
+        files.save_json(self.result_path(record["stem"]), record)
+
+    def records(self) -> list[dict]:
+        """Every finished scene's record, by stem."""
+        return [json.loads(p.read_text()) for p in sorted(self.results.glob("*.json"))]
