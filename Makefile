@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: demo test reproduce bench screenshot clean
+.PHONY: demo test reproduce bench campaign screenshot clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,12 @@ bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/robot_bench.py
 	$(BIN)/python benchmarks/distance_bench.py
 	$(BIN)/python benchmarks/step_bench.py
+
+# The benchmark campaign of docs/safety.md: 1000 feasible scenes of 5 s, seed 1, on every
+# core (hours on two cores; rerun to resume). Its page: runs/campaign-feasible-1/report.html
+campaign: $(VENV)/.base-installed
+	nice -n 19 $(BIN)/escort campaign run feasible --n 1000 --seed 1 --duration 5 \
+		--out runs/campaign-feasible-1
 
 # The README's picture of the flagship report (needs Debian's chromium, as the browser test).
 screenshot: docs/report-screenshot.png

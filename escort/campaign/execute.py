@@ -6,8 +6,10 @@
 2. runs the scenes without a result (each a task: escort.campaign.worker.run_scene),
    writing each record as it arrives, under a progress bar (done, failed, collisions so
    far, ETA),
-3. reruns the worst scenes that are not failures to keep their run directories
-   (the simulation is deterministic, so they are the same runs),
+3. reruns the worst scenes that did not fail and a few failures of every failure class
+   (escort.campaign.results.kept_failures) to keep their run directories (the simulation
+   is deterministic, so they are the same runs; every other scene reproduces from its
+   file),
 4. writes the tables and the page (escort.campaign.page).
 
 Executors: an embedded ``distributed.LocalCluster`` with one single-threaded worker process
@@ -186,7 +188,7 @@ def _runs(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> i
     for stem in todo:
         text, extra, params = store.read_scene(stem)
         tasks.append(
-            SceneTask(stem, text, extra, params, campaign.timeout_s, "failures", str(store.runs))
+            SceneTask(stem, text, extra, params, campaign.timeout_s, "never", str(store.runs))
         )
     for scene_task, record in ex.map_unordered(run_scene, tasks):
         if isinstance(record, BaseException):
@@ -203,13 +205,14 @@ KEPT_STATUSES = ("collision", "diverged", "lost control")
 
 def _keep_worst(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
     """Phase 3: run directories of the worst scenes (escort.campaign.results.worst) and of
-    failures whose worker could not see the campaign directory; what the workers cannot
-    write is run here."""
-    from escort.campaign.results import worst
+    a few failures per class; what workers that cannot see the directory do not write is
+    run here."""
+    from escort.campaign.results import kept_failures, worst
 
     records = {r["stem"]: r for r in store.records()}
     chosen = worst(list(records.values()), campaign.keep_worst)
-    chosen += [r for r in records.values() if r["status"] in KEPT_STATUSES]
+    failures = [r for r in records.values() if r["status"] in KEPT_STATUSES]
+    chosen += kept_failures(failures, campaign.keep_per_class)
     wanted = {r["stem"]: r for r in chosen if not r.get("run_dir")}
     task = progress.add_task("keeping runs", total=len(wanted), failed="-", collisions="-")
     tasks = []

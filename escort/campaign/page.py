@@ -25,7 +25,7 @@ import numpy as np
 
 from escort import run_dir as files
 from escort.campaign.intervals import clopper_pearson, wilson
-from escort.campaign.results import FAILED_STATUSES, worst, write_tables
+from escort.campaign.results import FAILED_STATUSES, failure_classes, worst, write_tables
 from escort.campaign.store import CampaignStore
 
 __all__ = ["rate_rows", "write_page"]
@@ -236,19 +236,9 @@ def _collision_kinds(records: list[dict]) -> Counter:
     link, self), one count per scene and kind."""
     out: Counter = Counter()
     for r in records:
-        kinds = set()
-        for c in r.get("categories", []):
-            if not c.startswith("collision: "):
-                continue
-            mine, other = c[len("collision: ") :].split(" / ", 1)
-            if other.endswith("(self)"):
-                other = "itself"
-            elif other.startswith("leader "):
-                other = "the leader"
-            else:
-                other = other.rsplit(" ", 1)[0]  # obstacle names are "<kind> <index>"
-            kinds.add(f"{mine} / {other}")
-        out.update(kinds)
+        out.update(
+            c[len("collision: ") :] for c in failure_classes(r) if c.startswith("collision: ")
+        )
     return out
 
 

@@ -18,7 +18,15 @@ from escort import run_dir as files
 from escort.campaign.store import CampaignStore
 from escort.campaign.worker import TIMING_KEYS
 
-__all__ = ["FAILED_STATUSES", "comparable", "flat_row", "worst", "write_tables"]
+__all__ = [
+    "FAILED_STATUSES",
+    "comparable",
+    "failure_classes",
+    "flat_row",
+    "kept_failures",
+    "worst",
+    "write_tables",
+]
 
 #: Statuses that count as a failure of the scene.
 FAILED_STATUSES = ("collision", "diverged", "lost control", "timeout", "crashed", "rejected")
@@ -103,3 +111,42 @@ def comparable(record: dict) -> dict:
     out = {k: v for k, v in record.items() if k not in ("host", "wall_s", "run_dir")}
     out["summary"] = {k: v for k, v in record.get("summary", {}).items() if k not in TIMING_KEYS}
     return out
+
+
+def _other_body(name: str) -> str:
+    """The kind of the body a follower capsule hit: itself, the leader, or an obstacle's
+    shape kind (generated obstacles are named "<kind> <index>")."""
+    if name.endswith("(self)"):
+        return "itself"
+    if name.startswith("leader "):
+        return "the leader"
+    return name.rsplit(" ", 1)[0] if name.rsplit(" ", 1)[-1].isdigit() else name
+
+
+def failure_classes(record: dict) -> set[str]:
+    """The failure classes of a record: ``collision: <follower capsule> / <other kind>``
+    per pair, ``divergence: <cause>``, and its status for the other failures."""
+    out = set()
+    for c in record.get("categories", []):
+        if c.startswith("collision: "):
+            mine, other = c[len("collision: ") :].split(" / ", 1)
+            out.add(f"collision: {mine} / {_other_body(other)}")
+        elif c.startswith("divergence: "):
+            out.add(c)
+    if record["status"] in FAILED_STATUSES and not out:
+        out.add(record["status"])
+    return out
+
+
+def kept_failures(records: list[dict], per_class: int) -> list[dict]:
+    """Up to ``per_class`` failures of each failure class (the first by scene), whose run
+    directories a campaign keeps: every class is shown, the disk stays bounded."""
+    chosen: dict[str, dict] = {}
+    counts: dict[str, int] = {}
+    for r in sorted(records, key=lambda r: r["stem"]):
+        classes = failure_classes(r)
+        if any(counts.get(c, 0) < per_class for c in classes):
+            chosen[r["stem"]] = r
+            for c in classes:
+                counts[c] = counts.get(c, 0) + 1
+    return list(chosen.values())

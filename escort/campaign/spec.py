@@ -8,7 +8,8 @@ A campaign file is TOML::
     seed = 7                # the generator's seed
     duration = 5.0          # simulated time of each scene [s]
     timeout_s = 600.0       # wall time a scene may take before it is killed [s]
-    keep_worst = 10         # run directories kept for the worst scenes (beside failures)
+    keep_worst = 10         # run directories kept for the worst scenes that did not fail
+    keep_per_class = 3      # and for this many failures of each failure class
 
     [envelope]              # any field of escort.campaign.envelope.Envelope, overriding
     followers = ["kr16"]    # the family's value
@@ -52,6 +53,7 @@ class _CampaignTable(BaseModel):
     duration: float = Field(default=DEFAULT_DURATION, gt=0)
     timeout_s: float = Field(default=600.0, gt=0)
     keep_worst: int = Field(default=10, ge=0)
+    keep_per_class: int = Field(default=3, ge=0)
 
 
 class _CampaignFile(BaseModel):
@@ -64,7 +66,8 @@ class _CampaignFile(BaseModel):
 @dataclass(frozen=True)
 class Campaign:
     """A resolved campaign: the family's name and its (overridden) ``envelope``, the count,
-    seed, scene duration [s], per-scene timeout [s] and worst scenes kept."""
+    seed, scene duration [s], per-scene timeout [s], the worst scenes and the failures per
+    class whose run directories are kept."""
 
     family: str
     envelope: Envelope
@@ -73,6 +76,7 @@ class Campaign:
     duration: float
     timeout_s: float = 600.0
     keep_worst: int = 10
+    keep_per_class: int = 3
 
     def description(self) -> dict:
         """The JSON description stored in campaign.json (the count excepted, it may grow)."""
@@ -139,4 +143,5 @@ def resolve_campaign(
         duration=table.duration if duration is None else float(duration),
         timeout_s=table.timeout_s if timeout_s is None else float(timeout_s),
         keep_worst=table.keep_worst,
+        keep_per_class=table.keep_per_class,
     )
