@@ -171,16 +171,17 @@ def _motion(rng, kind: str, speed: float, radius: float, duration: float) -> dic
             "velocity": [0.0, 0.0, 0.0],
             "angular_velocity": _vec(u * min(speed / radius, MAX_SPIN)),
         }
-    if kind == "circular":
+    if kind == "circular":  # a spinning frame's far points move at w (r + radius)
         r = float(rng.uniform(0.15, 0.5))
+        spin = bool(rng.uniform() < 0.5)
         return {
             "kind": "circular",
             "center": [0.0, 0.0, 0.0],
             "radius": r,
-            "angular_speed": speed / r,
+            "angular_speed": speed / (r + radius) if spin else speed / r,
             "axis": _vec(u),
             "phase": float(rng.uniform(-math.pi, math.pi)),
-            "spin": bool(rng.uniform() < 0.5),
+            "spin": spin,
         }
     if kind == "oscillating":
         a = float(rng.uniform(0.1, 0.4))
@@ -201,13 +202,13 @@ def _motion(rng, kind: str, speed: float, radius: float, duration: float) -> dic
         amplitude = float(rng.uniform(0.3, 1.0))
         length = float(rng.uniform(0.3, 0.8))
         b = rng.uniform(-math.pi, math.pi)
-        return {  # a pendulum about a horizontal axis: the bob peaks at 2 pi f A L
+        return {  # a pendulum about a horizontal axis: points peak at 2 pi f A (L + radius)
             "kind": "swing",
             "pivot": [0.0, 0.0, 0.0],
             "offset": [0.0, 0.0, -length],
             "axis": [math.cos(b), math.sin(b), 0.0],
             "amplitude": amplitude,
-            "frequency": speed / (2 * math.pi * amplitude * length),
+            "frequency": speed / (2 * math.pi * amplitude * (length + radius)),
         }
     raise ValueError(f"no motion {kind!r}")
 
@@ -391,6 +392,10 @@ def _candidate(rng, env: Envelope, plan: Plan, kind: str, vmax: float):
         table = _scaled_waypoints(
             table, lambda m: motion_from_table(m, "motion"), speed, bound, plan.duration
         )
+    if motion_kind != "static":  # what the envelope bounds: the fastest point, measured
+        speed = _peak_speed(motion_from_table(table, "motion"), bound, plan.duration)
+        if speed > vmax * (1 + 1e-9):
+            raise Rejected("obstacle too fast", f"{speed:.3f} > {vmax:.3f} m/s")
     aim = "none"
     k = int(rng.integers(len(plan.times) // 4, max(len(plan.times) - 2, len(plan.times) // 4 + 1)))
     if motion_kind not in ("static", "rotating", "swing") and rng.uniform() < env.aimed_fraction:

@@ -1,0 +1,104 @@
+"""The scene generator: deterministic files, escort accepts them, and they are inside the
+envelope they were drawn from."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import tomllib
+
+from escort.campaign.envelope import FAMILIES, MOTION_KINDS, Envelope
+from escort.campaign.generator import generate_scene
+from escort.campaign.obstacles import _motion, _peak_speed, _shape
+from escort.geometry.tables import motion_from_table, shape_from_table
+from escort.sim.loop import Simulation
+from escort.sim.scenario import load_scenario
+
+BOUNDED = (
+    "sphere",
+    "box",
+    "ellipsoid",
+    "cylinder",
+    "capsule",
+    "union",
+    "intersection",
+    "superellipsoid",
+)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    env = FAMILIES["feasible"]
+    return [generate_scene(env, "feasible", 5, i, 1.0) for i in range(3)]
+
+
+def test_the_same_seed_and_index_give_the_same_bytes(scenes):
+    again = generate_scene(FAMILIES["feasible"], "feasible", 5, 1, 1.0)
+    assert again.text == scenes[1].text
+    assert again.files == scenes[1].files
+    assert len({s.text for s in scenes}) == 3  # and other indices other scenes
+
+
+def test_escort_accepts_every_generated_scene(scenes, tmp_path):
+    for scene in scenes:
+        for name, text in scene.files.items():
+            (tmp_path / name).write_text(text)
+        path = tmp_path / f"{scene.stem}.toml"
+        path.write_text(scene.text)
+        sim = Simulation(load_scenario(path))  # builds and passes the pre-flight check
+        assert not sim.start.contacts
+        assert not sim.start.outside_limits
+
+
+def test_generated_scenes_are_inside_the_envelope(scenes):
+    env = FAMILIES["feasible"]
+    for scene in scenes:
+        data = tomllib.loads(scene.text)
+        base = np.array(data["follower"]["base"]["position"])
+        assert (
+            env.base_distance_m[0] - 1e-6 <= np.linalg.norm(base) <= env.base_distance_m[1] + 1e-6
+        )
+        obstacles = data.get("obstacles", [])
+        assert env.obstacles[0] <= len(obstacles) <= env.obstacles[1]
+        av = data["avoidance"]
+        assert all(av[k] for k in ("whole_robot", "leader_links", "self_collision", "joint_limits"))
+        assert len(data["follower"]["torque_limits"]) in (6, 7)
+        for o in obstacles:
+            shape = shape_from_table(o["shape"], "shape")
+            motion = motion_from_table(o.get("motion", {"kind": "static"}), "motion")
+            radius = shape.bounding_sphere()[1]
+            if math.isfinite(radius):
+                assert _peak_speed(motion, radius, 1.0) <= env.max_speed_mps * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("kind", BOUNDED)
+def test_every_shape_kind_builds_within_its_size(kind):
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        r = float(rng.uniform(0.04, 0.2))
+        shape = shape_from_table(_shape(rng, kind, r), "shape")
+        assert shape.bounding_sphere()[1] <= 1.75 * r
+        assert shape.value(np.zeros(3)) < 0 or kind in ("union", "intersection")
+
+
+@pytest.mark.parametrize("kind", MOTION_KINDS)
+def test_every_motion_kind_keeps_its_speed(kind):
+    """Every point of the shape (within its bounding radius) moves at most at the asked speed
+    (waypoints are scaled by the generator afterwards; rotations are capped at a turn per
+    second, so they may be slower)."""
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        speed, radius = float(rng.uniform(0.2, 1.5)), float(rng.uniform(0.05, 0.25))
+        table = _motion(rng, kind, speed, radius, 5.0)
+        peak = _peak_speed(motion_from_table(table, "motion"), radius, 5.0)
+        if kind in ("static",):
+            assert peak == 0.0
+        elif kind != "waypoints":
+            assert peak <= speed * (1 + 1e-9)
+
+
+def test_an_envelope_rejects_bad_ranges():
+    with pytest.raises(ValueError, match="base_distance_m"):
+        Envelope(base_distance_m=(2.0, 1.0))
