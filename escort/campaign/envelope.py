@@ -10,7 +10,7 @@ collision or a divergence inside the envelope is the controller's failure, not p
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -48,7 +48,9 @@ SHAPE_KINDS: tuple[str, ...] = ShapeKind.__args__
 MOTION_KINDS: tuple[str, ...] = MotionKind.__args__
 TARGETS: tuple[str, ...] = Target.__args__
 
-Range = tuple[float, float]
+#: [low, high] (a TOML array of two numbers).
+Range = Annotated[list[float], Field(min_length=2, max_length=2)]
+IntRange = Annotated[list[int], Field(min_length=2, max_length=2)]
 
 
 class Envelope(BaseModel):
@@ -58,17 +60,17 @@ class Envelope(BaseModel):
 
     followers: list[RobotName] = Field(default=["kr16", "ur5", "panda"], min_length=1)
     leaders: list[RobotName] = Field(default=["kr16", "ur5", "panda"], min_length=1)
-    base_distance_m: Range = (1.2, 1.8)
+    base_distance_m: Range = [1.2, 1.8]
     trajectories: list[TrajectoryKind] = Field(
         default=["waypoints", "circle", "lissajous", "csv"], min_length=1
     )
     leader_speed_mps: float = Field(default=0.6, gt=0, description="peak tool speed of the plan")
     objectives: list[ObjectiveKind] = Field(default=["mirror", "offset", "look_at"], min_length=1)
     fields: list[FieldKind] = Field(default=["distance", "ttc"], min_length=1)
-    obstacles: tuple[int, int] = (0, 10)
+    obstacles: IntRange = [0, 10]
     shapes: list[ShapeKind] = Field(default=list(SHAPE_KINDS), min_length=1)
     motions: list[MotionKind] = Field(default=list(MOTION_KINDS), min_length=1)
-    obstacle_radius_m: Range = (0.04, 0.2)
+    obstacle_radius_m: Range = [0.04, 0.2]
     max_speed_mps: float = Field(default=1.5, gt=0)
     aimed_fraction: float = Field(default=0.5, ge=0, le=1)
     targets: list[Target] = Field(default=list(TARGETS), min_length=1)
@@ -115,7 +117,7 @@ class Envelope(BaseModel):
 FAMILIES: dict[str, Envelope] = {
     "feasible": Envelope(),
     "stress": Envelope(
-        obstacles=(5, 20),
+        obstacles=[5, 20],
         max_speed_mps=4.0,
         braking=False,
         static_clearance_m=None,

@@ -26,6 +26,10 @@ __all__ = ["CampaignStore"]
 #: What marks a directory as a campaign escort wrote.
 CAMPAIGN_FILE = "campaign.json"
 
+#: Keys of campaign.json that say how a campaign is run, not which scenes it holds: a rerun
+#: may change them (the count may grow; the runs kept and the timeout do not change a run).
+EXECUTION_KEYS = ("n", "escort", "timeout_s", "keep_worst", "keep_per_class")
+
 
 class CampaignStore:
     """A campaign directory ``root`` (module docstring)."""
@@ -39,7 +43,8 @@ class CampaignStore:
     def open(self, campaign: dict) -> None:
         """Create the directory for ``campaign`` (a dict, JSON-able), or check that the one
         there is the same campaign (same family, envelope, seed and duration; the count may
-        grow). Raises :class:`RunDirError` naming the directory otherwise."""
+        grow, and :data:`EXECUTION_KEYS` change). Raises :class:`RunDirError` naming the
+        directory otherwise."""
         if self.root.exists() and not self.root.is_dir():
             raise RunDirError(f"{self.root}: not a directory")
         marker = self.root / CAMPAIGN_FILE
@@ -50,15 +55,15 @@ class CampaignStore:
             )
         if marker.is_file():
             old = json.loads(marker.read_text())
-            same = {k: v for k, v in old.items() if k not in ("n", "escort")}
-            new = {k: v for k, v in campaign.items() if k not in ("n", "escort")}
+            same = {k: v for k, v in old.items() if k not in EXECUTION_KEYS}
+            new = {k: v for k, v in campaign.items() if k not in EXECUTION_KEYS}
             if same != new:
                 changed = sorted(k for k in set(same) | set(new) if same.get(k) != new.get(k))
                 raise RunDirError(
                     f"{self.root}: holds another campaign (differs in {', '.join(changed)}); "
                     "give a new directory to run this one"
                 )
-            campaign = old | {"n": max(int(old["n"]), int(campaign["n"]))}
+            campaign = campaign | {"n": max(int(old["n"]), int(campaign["n"]))}
         for d in (self.root, self.scenes, self.results, self.runs):
             d.mkdir(parents=True, exist_ok=True)
         files.save_json(marker, campaign)

@@ -101,4 +101,4 @@ def test_every_motion_kind_keeps_its_speed(kind):
 
 def test_an_envelope_rejects_bad_ranges():
     with pytest.raises(ValueError, match="base_distance_m"):
-        Envelope(base_distance_m=(2.0, 1.0))
+        Envelope(base_distance_m=[2.0, 1.0])

@@ -1,0 +1,210 @@
+"""A 12-scene campaign end to end: serially, on an embedded LocalCluster and on a real
+``dask scheduler`` with two ``dask worker`` processes, with identical results."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from escort.campaign.execute import run_campaign
+from escort.campaign.results import comparable
+from escort.campaign.spec import resolve_campaign
+from escort.campaign.store import CampaignStore
+from escort.cli import main
+from escort.errors import RunDirError
+
+CAMPAIGN = """
+[campaign]
+family = "feasible"
+n = 12
+seed = 3
+duration = 0.5
+keep_worst = 1
+keep_per_class = 1
+
+[envelope]
+obstacles = [0, 3]
+"""
+
+
+@pytest.fixture(scope="module")
+def campaign_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("campaign") / "small.toml"
+    path.write_text(CAMPAIGN)
+    return path
+
+
+@pytest.fixture(scope="module")
+def serial(campaign_file, tmp_path_factory):
+    """The reference: the campaign run in this process, one scene after another."""
+    out = tmp_path_factory.mktemp("serial") / "campaign"
+    run_campaign(resolve_campaign(str(campaign_file)), out, serial=True, quiet=True)
+    return out
+
+
+def _unkept(campaign_file: Path):
+    """The test campaign without kept run directories (the cluster runs test execution)."""
+    return dataclasses.replace(resolve_campaign(str(campaign_file)), keep_worst=0, keep_per_class=0)
+
+
+def _records(directory: Path) -> dict:
+    return {r["stem"]: comparable(r) for r in CampaignStore(directory).records()}
+
+
+def _with_scenes_of(reference: Path, out: Path) -> Path:
+    """A campaign directory holding the reference's scenes (and campaign.json), no results:
+    the runs below test execution, not generation again."""
+    out.mkdir(parents=True)
+    shutil.copy(reference / "campaign.json", out / "campaign.json")
+    shutil.copytree(reference / "scenes", out / "scenes")
+    return out
+
+
+def test_a_serial_campaign_writes_scenes_results_tables_and_page(serial):
+    store = CampaignStore(serial)
+    records = store.records()
+    assert len(records) == 12
+    assert len(list(store.scenes.glob("*.toml"))) == 12
+    statuses = {r["status"] for r in records}
+    assert statuses <= {"ok", "collision", "diverged", "lost control", "timeout", "crashed"}
+    lines = (serial / "results.csv").read_text().splitlines()
+    assert len(lines) == 13
+    assert lines[0].startswith("stem,status,categories,follower,leader,field")
+    rows = [json.loads(x) for x in (serial / "results.jsonl").read_text().splitlines()]
+    assert {r["stem"] for r in rows} == {r["stem"] for r in records}
+    assert all("rms_position_error_m" in r and "base_distance_m" in r for r in rows)
+    page = (serial / "report.html").read_text()
+    assert "collisions" in page
+    assert "data:image/png;base64," in page
+    assert "http" not in page.replace("http-equiv", "")  # self-contained: nothing fetched
+    kept = [r for r in records if r.get("run_dir")]
+    assert kept, "the worst scene's run directory is kept"
+    for r in kept:
+        assert (store.runs / r["stem"] / "report.html").is_file()
+        assert f'href="runs/{r["stem"]}/report.html"' in page
+
+
+def test_a_rerun_skips_finished_scenes(serial, campaign_file):
+    done = run_campaign(resolve_campaign(str(campaign_file)), serial, serial=True, quiet=True)
+    assert (done.generated, done.ran) == (0, 0)
+
+
+def test_another_campaign_in_the_same_directory_is_refused(serial, campaign_file):
+    with pytest.raises(RunDirError, match="another campaign"):
+        run_campaign(resolve_campaign(str(campaign_file), seed=4), serial, serial=True, quiet=True)
+
+
+def test_a_local_cluster_gives_the_serial_results(serial, campaign_file, tmp_path):
+    out = _with_scenes_of(serial, tmp_path / "local")
+    run_campaign(_unkept(campaign_file), out, workers=2, quiet=True)
+    assert _records(out) == _records(serial)
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen:
+    env = os.environ | {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    return subprocess.Popen(
+        args, stdout=log.open("w"), stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )
+
+
+def _stop(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=15)
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1; the address."""
+    dask = str(Path(sys.executable).parent / "dask")
+    info = tmp_path / "scheduler.json"
+    scheduler = _start(
+        [
+            dask,
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            str(info),
+        ],
+        tmp_path / "scheduler.log",
+    )
+    processes = [scheduler]
+    try:
+        deadline = time.monotonic() + 60
+        while not info.is_file() and time.monotonic() < deadline and scheduler.poll() is None:
+            time.sleep(0.2)
+        assert info.is_file(), (tmp_path / "scheduler.log").read_text()
+        address = json.loads(info.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        for i in range(2):
+            processes.append(
+                _start(
+                    [
+                        dask,
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                    ],
+                    tmp_path / f"worker{i}.log",
+                )
+            )
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for process in reversed(processes):
+            _stop(process)
+
+
+def test_a_dask_scheduler_and_two_workers_give_the_serial_results(
+    serial, campaign_file, tmp_path, dask_cluster
+):
+    out = _with_scenes_of(serial, tmp_path / "remote")
+    run_campaign(_unkept(campaign_file), out, scheduler=dask_cluster, quiet=True)
+    records = CampaignStore(out).records()
+    assert _records(out) == _records(serial)
+    assert {r["host"] for r in records}  # recorded by the workers
+
+
+def test_the_command_line_rewrites_the_page(serial, capsys):
+    (serial / "report.html").unlink()
+    assert main(["campaign", "report", str(serial)]) == 0
+    assert (serial / "report.html").is_file()
+    assert "report: file://" in capsys.readouterr().out
+
+
+def test_the_command_line_says_what_is_wrong(tmp_path, capsys):
+    assert main(["campaign", "run", "nowhere", "--out", str(tmp_path / "x")]) == 2
+    assert "neither a family" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[campaign]\nn = 10\n\n[envelope]\nmax_speed = 2.0\n")
+    assert main(["campaign", "run", str(bad), "--out", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml, line 5: envelope.max_speed" in err
+    assert (
+        main(["campaign", "run", "feasible", "--out", str(tmp_path / "z"), "--workers", "0"]) == 2
+    )
+    assert "--workers" in capsys.readouterr().err
