@@ -113,6 +113,27 @@ def _built(directory: Path, stem: str, text: str, files: dict[str, str]) -> Part
     return build(load_scenario(path, text=text))
 
 
+def _with_obstacles(robots: Parts, directory: Path, stem: str, text: str) -> Parts:
+    """The parts of the full scene ``text``, reusing the robots-only build ``robots``: the
+    same file but its obstacles, so the same leader, objective and follower; the obstacles,
+    the world and the judge are escort's own builds from the text."""
+    import dataclasses
+
+    from escort.sim.build import AvoidanceParts, build_avoidance, build_obstacles, build_world
+    from escort.sim.schema import AvoidanceSpec
+
+    path = directory / f"{stem}.toml"
+    path.write_text(text)
+    scenario = load_scenario(path, text=text)
+    obstacles = build_obstacles(scenario)
+    av = scenario.spec.avoidance or AvoidanceSpec()
+    world, judge = build_world(
+        scenario, robots.follower, robots.q0_follower, obstacles, robots.leader.robot
+    )
+    avoidance = AvoidanceParts(av, world, build_avoidance(scenario, robots.follower, av), judge)
+    return dataclasses.replace(robots, scenario=scenario, avoidance=avoidance)
+
+
 def _follow(robot, poses: np.ndarray, q0: np.ndarray) -> np.ndarray:
     """The follower's configurations along the planned reference poses (n, 4, 4), continued
     from q0 by the nearest IK solution within the limits."""
@@ -211,8 +232,7 @@ def generate_scene(
                     min(manipulability(plan.follower.jacobian(q)) for q in plan.q_plan)
                 )
                 text = _text(family, seed, index, duration, layout, obstacles, params)
-                final = _built(Path(tmp), stem, text, layout.files)
-                found = check_start(final)
+                found = check_start(_with_obstacles(parts, Path(tmp), stem, text))
                 if found.contacts or found.outside_limits:
                     raise Rejected("escort: start in contact")
             except Rejected as exc:
