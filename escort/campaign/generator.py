@@ -23,12 +23,12 @@ import numpy as np
 from escort import __version__
 from escort.campaign.envelope import Envelope
 from escort.campaign.layout import Layout, Rejected, draw_layout
-from escort.campaign.obstacles import Plan, draw_obstacles
+from escort.campaign.obstacles import Plan, base_capsules, draw_obstacles
 from escort.campaign.physics import escape_acceleration, torque_limits
 from escort.campaign.toml_text import toml_document
 from escort.errors import EscortError, ScenarioError
 from escort.robots import manipulability
-from escort.sensing.judge import ClearanceJudge, fixed_capsules
+from escort.sensing.judge import ClearanceJudge
 from escort.sim.build import Parts, build
 from escort.sim.preflight import check_start
 from escort.sim.scenario import load_scenario
@@ -154,11 +154,11 @@ def _follow(robot, poses: np.ndarray, q0: np.ndarray) -> np.ndarray:
 
 
 def _leader_keepout(parts: Parts, env: Envelope, times: np.ndarray) -> None:
-    """The leader's planned links stay out of the keep-out of the follower's fixed capsules."""
+    """The leader's planned links stay out of the keep-out of the follower's base capsules."""
     follower, leader = parts.follower, parts.leader
     judge = ClearanceJudge(follower, parts.q0_follower, [], leader.robot)
     caps = follower.capsules(parts.q0_follower)
-    fixed = fixed_capsules(follower)
+    fixed = base_capsules(follower)
     if not fixed.any():
         return
     steps = np.clip(np.round(times / parts.dt).astype(int), 0, len(leader.law.q_desired) - 1)

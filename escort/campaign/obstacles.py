@@ -26,7 +26,7 @@ from escort.robots.model import Robot
 from escort.sensing.judge import ClearanceJudge, fixed_capsules
 from escort.spatial import frame_with_z, log_so3
 
-__all__ = ["Plan", "draw_obstacles"]
+__all__ = ["Plan", "base_capsules", "draw_obstacles"]
 
 #: Rate [Hz] at which obstacle motions are sampled for the checks.
 CHECK_RATE_HZ = 20.0
@@ -59,6 +59,14 @@ class Plan:
     sensing_range: float
     escape_acceleration: float
     duration: float
+
+
+def base_capsules(robot: Robot) -> np.ndarray:
+    """(K,) bool: the follower's capsules that cannot get out of the way: moved by no joint
+    or by the first alone (about the base's vertical axis): the KR16's and the Panda's
+    columns, the UR5's shoulder. The envelope keeps obstacles and the leader away from
+    them, and never aims at them."""
+    return fixed_capsules(robot) | (robot.capsule_support.sum(axis=1) <= 1)
 
 
 def _vec(v) -> list[float]:
@@ -243,7 +251,7 @@ def _target(rng, plan: Plan, which: str, k: int) -> np.ndarray:
         s = rng.uniform(0.2, 0.8)
         return (1 - s) * plan.leader_tool[k] + s * plan.reference[k]
     caps = plan.follower.capsules(plan.q_plan[k])
-    movable = np.flatnonzero(~fixed_capsules(plan.follower))
+    movable = np.flatnonzero(~base_capsules(plan.follower))
     a, b = caps[int(rng.choice(movable))]
     return a + rng.uniform() * (b - a)
 
@@ -252,14 +260,14 @@ def _target(rng, plan: Plan, which: str, k: int) -> np.ndarray:
 
 
 def _clearances(plan: Plan, obstacle: Obstacle, ignore: list[int]) -> tuple[float, float]:
-    """(start clearance from the follower [m], least clearance of its fixed capsules over the
+    """(start clearance from the follower [m], least clearance of its base capsules over the
     run [m]) of one obstacle, by the exact judge."""
     judge = ClearanceJudge(
         plan.follower, plan.q0, [obstacle], None, ignore={0: ignore} if ignore else None
     )
     caps = plan.follower.capsules(plan.q0)
     start = float(judge(0.0, caps).min())
-    fixed = fixed_capsules(plan.follower)
+    fixed = base_capsules(plan.follower)
     fixed[ignore] = False
     if not fixed.any():
         return start, math.inf
@@ -287,7 +295,7 @@ def _check(env: Envelope, plan: Plan, obstacle: Obstacle, speed: float, ignore: 
     if start < need:
         raise Rejected("obstacle too close at the start", f"{start:.3f} < {need:.3f} m")
     if fixed < env.keepout_m:
-        raise Rejected("obstacle sweeps the fixed base", f"{fixed:.3f} < {env.keepout_m} m")
+        raise Rejected("obstacle sweeps the base", f"{fixed:.3f} < {env.keepout_m} m")
     clear = env.static_clearance_m
     if speed == 0 and clear is not None and _reference_clearance(plan, obstacle) < clear:
         raise Rejected("static obstacle on the reference")
