@@ -55,12 +55,19 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
 
 def cmd_report(args: argparse.Namespace, console: Console) -> int:
     """Rewrite a campaign directory's tables (CSV, JSON lines) and page from its results."""
-    from escort.campaign.page import write_page
+    from escort.campaign.page import export, rates_markdown, write_page
     from escort.campaign.store import CampaignStore
     from escort.viz.report import report_url
 
-    page = write_page(CampaignStore(args.dir))
+    store = CampaignStore(args.dir)
+    store.campaign()  # a clear error for a directory that is not a campaign
+    page = write_page(store)
     console.print(f"report: {report_url(page)}", highlight=False, soft_wrap=True)
+    if args.export is not None:
+        copy = export(store, args.export)
+        console.print(f"exported: {report_url(copy)}", highlight=False, soft_wrap=True)
+    if args.markdown:
+        print(rates_markdown(store.records()), end="")
     return 0
 
 
@@ -112,6 +119,12 @@ def add_parser(sub) -> None:
     run.set_defaults(handler=cmd_run)
     rep = inner.add_parser("report", help=cmd_report.__doc__, description=cmd_report.__doc__)
     rep.add_argument("dir", type=Path, help="a campaign directory")
+    rep.add_argument(
+        "--export",
+        type=Path,
+        help="also copy the page, results.csv and the linked scene files here (for docs)",
+    )
+    rep.add_argument("--markdown", action="store_true", help="print the rates as Markdown")
     rep.set_defaults(handler=cmd_report)
     gen = inner.add_parser("generate", help=cmd_generate.__doc__, description=cmd_generate.__doc__)
     _common(gen, "directory for the scenario files")

@@ -14,7 +14,8 @@ logged, and returns the small record a campaign keeps per scene (docs/campaign.m
   per body pair, ``divergence: <cause>`` (at the stop: ``singularity`` when cond J > 1e3,
   ``joint limits``, ``in contact``, ``repulsion at its cap``, or ``other``), ``torque
   saturation`` (any step at a limit), ``joint limits exceeded``, ``lost control``;
-- ``metrics``: first contact time, steps and deepest penetration, time saturated, recovery
+- ``metrics``: first contact time, steps and deepest penetration, time saturated, the peak
+  torque as a fraction of its joint's limit, recovery
   time (the longest stretch with the projected position error above
   :data:`TRACKING_LOST`), peak joint speed over its rating, worst joint-limit excess.
 """
@@ -181,12 +182,24 @@ def outcome(result, *, self_pairs, rated_speed, repulsion_cap) -> dict:
     if projected is not None and len(projected):
         recovery = _longest_run(np.linalg.norm(projected, axis=1) > TRACKING_LOST) * dt
     first = min((c[0] for c in contacts.values()), default=math.nan)
+    limits = np.array(
+        [
+            math.inf if x is None else x
+            for x in scene["robots"]["follower"].get("torque_limits") or []
+        ]
+    )
+    tau = log.get("follower_tau")
+    torque_fraction = math.nan
+    if tau is not None and len(limits) == tau.shape[1] and np.isfinite(limits).any():
+        with np.errstate(invalid="ignore"):
+            torque_fraction = float(np.nanmax(np.abs(tau) / limits, initial=0.0))
     metrics = {
         "contact_pairs": len(contacts),
         "first_contact_s": first,
         "contact_steps": int(sum(c[1] for c in contacts.values())),
         "deepest_penetration_m": min((c[2] for c in contacts.values()), default=0.0),
         "saturated_fraction": summary.get("saturated_steps", 0) / max(summary["steps"], 1),
+        "peak_torque_fraction": torque_fraction,
         "recovery_time_s": recovery,
         "joint_limit_excess_rad": excess,
         "joint_speed_over_rating": over,

@@ -28,7 +28,7 @@ from escort.campaign.intervals import clopper_pearson, wilson
 from escort.campaign.results import FAILED_STATUSES, failure_classes, worst, write_tables
 from escort.campaign.store import CampaignStore
 
-__all__ = ["rate_rows", "write_page"]
+__all__ = ["export", "rate_rows", "rates_markdown", "write_page"]
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 70em; color: #222; }
@@ -117,9 +117,10 @@ def _figure(plot) -> str:
 
 
 def _values(records: list[dict], key: str) -> np.ndarray:
+    """A summary field (or, failing that, a metric) of every record that has a finite one."""
     out = []
     for r in records:
-        v = r.get("summary", {}).get(key)
+        v = r.get("summary", {}).get(key, r.get("metrics", {}).get(key))
         if isinstance(v, dict):
             v = v.get("median")
         if isinstance(v, int | float) and math.isfinite(v):
@@ -136,7 +137,8 @@ def _histogram(records, key, xlabel, log=False, split=None):
         if split:
             groups = {}
             for r in records:
-                groups.setdefault(str(r["params"].get(split)), []).append(r)
+                value = r["status"] if split == "status" else r["params"].get(split)
+                groups.setdefault(str(value), []).append(r)
         data = {k: _values(v, key) for k, v in sorted(groups.items())}
         data = {k: v[v > 0] if log else v for k, v in data.items()}
         finite = [v for v in data.values() if len(v)]
@@ -196,6 +198,12 @@ def _highest_safe_speed(records) -> str:
     return f"{max(safe):.2f} m/s (every scene whose fastest obstacle was slower had no collision)"
 
 
+def _counts(header: str, counts: Counter) -> str:
+    if not counts:
+        return "<p>None.</p>"
+    return _table([header, "scenes"], [[_esc(k), v] for k, v in counts.most_common(40)])
+
+
 def _categories(records: list[dict]) -> str:
     counts = Counter(c for r in records for c in r.get("categories", []))
     kinds: dict[str, Counter] = {
@@ -206,28 +214,15 @@ def _categories(records: list[dict]) -> str:
     for c, n in counts.items():
         kind = c.split(":", 1)[0] if c.split(":", 1)[0] in kinds else "other"
         kinds[kind][c.split(": ", 1)[1] if kind != "other" else c] += n
-    out = []
-    pairs = _collision_kinds(records)
-    out.append("<h3>Collisions by body pair</h3>")
-    out.append(
-        _table(
-            ["follower body / other body", "scenes"], [[_esc(k), v] for k, v in pairs.most_common()]
-        )
-    )
-    out.append(
-        _table(
-            ["pair (by name)", "scenes"],
-            [[_esc(k), v] for k, v in kinds["collision"].most_common(30)],
-        )
-    )
-    out.append("<h3>Divergences by cause</h3>")
-    out.append(
-        _table(["cause", "scenes"], [[_esc(k), v] for k, v in kinds["divergence"].most_common()])
-    )
-    out.append("<h3>Other categories</h3>")
-    out.append(
-        _table(["category", "scenes"], [[_esc(k), v] for k, v in kinds["other"].most_common()])
-    )
+    out = [
+        "<h3>Collisions by body pair</h3>",
+        _counts("follower body / kind of body hit", _collision_kinds(records)),
+        _counts("pair (by name)", kinds["collision"]),
+        "<h3>Divergences by cause</h3>",
+        _counts("cause", kinds["divergence"]),
+        "<h3>Other categories</h3>",
+        _counts("category", kinds["other"]),
+    ]
     return "\n".join(out)
 
 
@@ -255,9 +250,9 @@ def _generator_table(store: CampaignStore, records: list[dict]) -> str:
     )
 
 
-def _link(store: CampaignStore, stem: str) -> str:
+def _link(store: CampaignStore, stem: str, runs: bool = True) -> str:
     scene = f'<a href="scenes/{stem}.toml">{stem}</a>'
-    if (store.runs / stem / "report.html").is_file():
+    if runs and (store.runs / stem / "report.html").is_file():
         scene += f' (<a href="runs/{stem}/report.html">report</a>)'
     return scene
 
@@ -266,13 +261,13 @@ def _fmt(v, digits=4) -> str:
     return f"{v:.{digits}g}" if isinstance(v, int | float) and v is not None else "-"
 
 
-def _scene_rows(store, records):
+def _scene_rows(store, records, runs=True):
     rows = []
     for r in records:
         s = r.get("summary", {})
         rows.append(
             [
-                _link(store, r["stem"]),
+                _link(store, r["stem"], runs),
                 _esc(r["status"]),
                 _esc(r["params"].get("follower", "")),
                 _esc(r["params"].get("field", "")),
@@ -309,8 +304,9 @@ def _header(campaign: dict, records: list[dict]) -> str:
     return _table(["", ""], [[_esc(k), _esc(v)] for k, v in facts], left=2)
 
 
-def write_page(store: CampaignStore) -> Path:
-    """results.csv, results.jsonl and report.html of a campaign directory; the page's path."""
+def write_page(store: CampaignStore, target: Path | None = None, runs: bool = True) -> Path:
+    """results.csv, results.jsonl and report.html of a campaign directory (or of ``target``,
+    with links to the kept runs only if ``runs``); the page's path."""
     campaign = store.campaign()
     records = store.records()
     write_tables(store, records)
@@ -339,6 +335,12 @@ def write_page(store: CampaignStore) -> Path:
             log=True,
             split="follower",
         ),
+        _histogram(
+            ran,
+            "peak_torque_fraction",
+            "peak follower torque / its joint's limit",
+            split="follower",
+        ),
         _histogram(ran, "max_torque_nm", "peak follower torque [N m]", log=True, split="follower"),
         _histogram(ran, "control_step_us", "median control step [us]", log=True, split="follower"),
         "<h2>Collisions by obstacle speed</h2>",
@@ -356,7 +358,7 @@ def write_page(store: CampaignStore) -> Path:
                 "RMS P e [m]",
                 "categories",
             ],
-            _scene_rows(store, worst(records, campaign.get("keep_worst", 10))),
+            _scene_rows(store, worst(records, campaign.get("keep_worst", 10)), runs),
         ),
         f"<h2>Failures ({len(failures)})</h2>",
         _table(
@@ -369,7 +371,7 @@ def write_page(store: CampaignStore) -> Path:
                 "RMS P e [m]",
                 "categories",
             ],
-            _scene_rows(store, failures),
+            _scene_rows(store, failures, runs),
         ),
         '<p class="small">Each scene is an ordinary scenario file: <code>escort run '
         "scenes/STEM.toml</code> reproduces it. Tables: results.csv, results.jsonl.</p>",
@@ -379,6 +381,45 @@ def write_page(store: CampaignStore) -> Path:
         f"<title>escort campaign {_esc(campaign['family'])} {campaign['seed']}</title>"
         f"<style>{STYLE}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n"
     )
-    path = store.root / "report.html"
+    path = (target or store.root) / "report.html"
     files.write_atomic(path, page)
     return path
+
+
+def rates_markdown(records: list[dict]) -> str:
+    """The rates table (:func:`rate_rows`) in Markdown, for docs."""
+
+    def cell(k, n):
+        lo, hi = wilson(k, n)
+        return f"{k} ({100 * k / n:.1f} %, {100 * lo:.1f}-{100 * hi:.1f} %)" if n else "-"
+
+    lines = [
+        "| scenes | n | collisions | divergences | any failure |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for name, n, c, d, f in rate_rows(records):
+        lines.append(f"| {name} | {n} | {cell(c, n)} | {cell(d, n)} | {cell(f, n)} |")
+    return "\n".join(lines) + "\n"
+
+
+def export(store: CampaignStore, target: Path) -> Path:
+    """A copy of the campaign's results for documentation in ``target``: the page (without
+    links to run directories, which stay behind), results.csv, and the scene files of the
+    failures and the worst scenes it links to; the page's path."""
+    import shutil
+
+    target.mkdir(parents=True, exist_ok=True)
+    (target / "scenes").mkdir(exist_ok=True)
+    records = store.records()
+    linked = [r for r in records if r["status"] in FAILED_STATUSES]
+    linked += worst(records, store.campaign().get("keep_worst", 10))
+    for r in linked:
+        if not store.has_scene(r["stem"]):
+            continue  # a scene the generator could not draw
+        text, extra, _ = store.read_scene(r["stem"])
+        files.write_atomic(target / "scenes" / f"{r['stem']}.toml", text)
+        for name, content in extra.items():
+            files.write_atomic(target / "scenes" / name, content)
+    page = write_page(store, target, runs=False)
+    shutil.copyfile(store.root / "results.csv", target / "results.csv")
+    return page
