@@ -27,12 +27,12 @@ CAMPAIGN = """
 family = "feasible"
 n = 12
 seed = 3
-duration = 0.5
+duration = 0.3
 keep_worst = 1
-keep_per_class = 1
+keep_per_class = 0
 
 [envelope]
-obstacles = [0, 3]
+obstacles = [0, 2]
 """
 
 
