@@ -66,8 +66,10 @@ class ClearanceJudge:
     ``tool_radius`` the tool sphere (a capsule of zero length at the tool point) is an extra
     last row. Pairs in ``ignore`` ({obstacle: [capsule, ...]}) are not judged (+inf).
     ``static`` (Kf [+1], M + Kl) marks the pairs whose distance cannot change (a capsule
-    fixed to the base and a static obstacle: a base column standing on its floor). Shapes
-    coal cannot represent exactly make construction fail with a clear message.
+    fixed to the base and a static obstacle: a base column standing on its floor).
+    Superellipsoids and intersections are judged on conservative polytopes (lower bounds,
+    within 1 mm: escort.geometry.mesh); planar shapes coal cannot represent make
+    construction fail with a clear message.
     """
 
     def __init__(
