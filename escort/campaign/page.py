@@ -5,7 +5,8 @@ the collision and divergence rates with 95 % confidence intervals (Wilson, and t
 Clopper-Pearson upper bound) for all scenes, per field and per follower and leader robot;
 the failure categories (collisions by body pair, divergences by cause, torque saturation,
 loader and generator rejections, timeouts, crashes); histograms of the minimum clearance,
-the RMS projected position error, the peak torque and the control step's time; collisions
+the RMS projected position error, the peak torque (absolute and as a fraction of its
+limit), the control step's time and the recovery time; collisions
 by obstacle speed (the stress family's figure of merit); the worst scenes and every failure,
 linked to their scene files and, where kept, their own reports.
 """
@@ -343,6 +344,12 @@ def write_page(store: CampaignStore, target: Path | None = None, runs: bool = Tr
         ),
         _histogram(ran, "max_torque_nm", "peak follower torque [N m]", log=True, split="follower"),
         _histogram(ran, "control_step_us", "median control step [us]", log=True, split="follower"),
+        _histogram(
+            ran,
+            "recovery_time_s",
+            "recovery time: longest stretch with |P e| > 5 cm [s]",
+            split="field",
+        ),
         "<h2>Collisions by obstacle speed</h2>",
         f"<p>Highest fastest-obstacle speed with no collision: "
         f"{_esc(_highest_safe_speed(ran))}.</p>",
