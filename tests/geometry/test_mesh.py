@@ -59,11 +59,19 @@ def _volume_samples(shape, n, rng):
 
 @pytest.mark.parametrize("name", list(SHAPES))
 def test_the_polytope_holds_every_sample_of_the_shape(name, polytopes):
-    """Containment, the source of the lower bound: 100k samples of the solid, each inside."""
-    p = polytopes[name]
-    inside = _volume_samples(SHAPES[name], 100_000, np.random.default_rng(0))
-    assert len(inside) > 1000
+    """Containment, the source of the lower bound: 100k samples of the polytope's bounding
+    box (which holds the shape if the polytope does, and is tight enough to give thousands of
+    points of a thin shape), each point of the shape inside the polytope."""
+    p, shape = polytopes[name], SHAPES[name]
+    lo, hi = p.vertices.min(axis=0), p.vertices.max(axis=0)
+    x = np.random.default_rng(0).uniform(lo, hi, size=(100_000, 3))
+    inside = x[shape.value(x) <= 0.0]
+    assert len(inside) > 10_000
     assert (inside @ p.normals.T - p.offsets).max() <= 1e-12
+    c, r = shape.bounding_sphere()  # and nothing of the shape outside that box
+    wide = c + np.random.default_rng(1).uniform(-r, r, size=(100_000, 3))
+    wide = wide[shape.value(wide) <= 0.0]
+    assert np.all((wide >= lo - 1e-12) & (wide <= hi + 1e-12))
     assert 0.0 < p.error_bound <= DEFAULT_TOLERANCE
 
 
