@@ -86,21 +86,31 @@ def _meshed(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.n
     ]
 
 
+def _meshable(shape: Shape) -> bool:
+    """3-D shapes coal has no primitive for: measured on conservative polytopes."""
+    if shape.dim != 3:
+        return False
+    return isinstance(shape, Superellipsoid) or (
+        isinstance(shape, Intersection) and len(shape.shapes) > 1
+    )
+
+
 def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.ndarray]]:
     """coal geometries ``(geometry, R, p)`` (placement in the shape frame) whose union is
     ``shape``: coal primitives, or conservative polytopes for 3-D superellipsoids and
     intersections (module docstring); raises :class:`ShapeError` if coal cannot represent
     it (planar ellipses, stadiums and superellipses)."""
     if isinstance(shape, Union):
-        out = []
-        for piece in shape.pieces():
-            out.extend(to_coal(piece))
-        return out
-    if isinstance(shape, Intersection):
-        if len(shape.shapes) == 1:
-            return to_coal(shape.shapes[0])
-        if shape.dim == 3:
-            return _meshed(shape)
+        return [part for piece in shape.pieces() for part in to_coal(piece)]
+    if isinstance(shape, Intersection) and len(shape.shapes) == 1:
+        return to_coal(shape.shapes[0])
+    if _meshable(shape):
+        return _meshed(shape)
+    return _primitive(shape)
+
+
+def _primitive(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.ndarray]]:
+    """The coal primitive of a primitive shape (the table of the module docstring)."""
     L = PRISM_HALF_LENGTH
     if isinstance(shape, Sphere):
         if shape.dim == 3:
@@ -122,8 +132,6 @@ def to_coal(shape: Shape) -> list[tuple[coal.CollisionGeometry, np.ndarray, np.n
                 shape.center.copy(),
             )
         ]
-    if isinstance(shape, Superellipsoid) and shape.dim == 3:
-        return _meshed(shape)
     if isinstance(shape, Capsule) and shape.dim == 3:
         mid = 0.5 * (shape.p0 + shape.p1)
         if shape.length < 1e-12:
