@@ -22,7 +22,7 @@ from typing import ClassVar
 import numpy as np
 
 from escort.errors import ShapeError
-from escort.spatial import MovingFrame, as_point, as_rotation, exp_so3
+from escort.spatial import MovingFrame, as_point, as_rotation, cross3, exp_so3
 
 __all__ = [
     "MOTIONS",
@@ -346,13 +346,13 @@ class Swing(Motion):
         r = Rk @ self.offset
         omega = dtheta * self.axis
         alpha = ddtheta * self.axis
-        w_r = np.cross(omega, r)
+        w_r = cross3(omega, r)  # per step, per query: np.cross costs ~100 us here
         return MovingFrame(
             self.pivot + r,
             Rk @ self.R0,
             w_r,
             omega,
-            np.cross(alpha, r) + np.cross(omega, w_r),
+            cross3(alpha, r) + cross3(omega, w_r),
             alpha,
         )
 
