@@ -14,17 +14,22 @@ HalfSpace (3-D or planar)             Halfspace(n, d): the solid n . x <= d, as 
 Cylinder                              Cylinder(r, 2 half_length)
 Capsule (3-D)                         Capsule(r, |p1 - p0|) on the p0-p1 axis
 Union of the above                    the minimum over its pieces
+Superellipsoid, Intersection (3-D)    Convex: a polytope holding the shape, within 1 mm
 ====================================  ===========================================
 
 ``L`` is :data:`~escort.geometry.base.PRISM_HALF_LENGTH` (planar prisms are long, not
-infinite). Superellipsoids, planar ellipses and stadiums, and R-function intersections have no
-exact coal counterpart: :class:`ExactDistance` raises :class:`~escort.errors.ShapeError` for
-them. The robot's segments are coal capsules. Coal reports a negative distance (the EPA
-penetration depth) for overlapping shapes.
+infinite). Superellipsoids and R-function intersections (and intersections inside unions, or
+unions inside intersections, split into convex pieces) have no coal primitive: they become
+:mod:`escort.geometry.mesh`'s conservative polytopes, so their distances are lower bounds,
+short of the true ones by at most the polytope's ``error_bound`` (1 mm by default). Planar
+ellipses, stadiums and superellipses have no coal counterpart: :class:`ExactDistance` raises
+:class:`~escort.errors.ShapeError` for them. The robot's segments are coal capsules. Coal
+reports a negative distance (the EPA penetration depth) for overlapping shapes.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -36,10 +41,19 @@ from numpy.typing import ArrayLike
 from escort.errors import ShapeError
 from escort.geometry.base import PRISM_HALF_LENGTH, Shape
 from escort.geometry.checks import as_positive, as_segments, as_time
+from escort.geometry.mesh import convex_pieces, outer_polytope, polytope_to_coal
 from escort.geometry.obstacle import Obstacle, as_obstacles
 from escort.geometry.pair_grid import PairGrid
 from escort.geometry.rfunctions import Intersection, Union
-from escort.geometry.shapes import Box, Capsule, Cylinder, Ellipsoid, HalfSpace, Sphere
+from escort.geometry.shapes import (
+    Box,
+    Capsule,
+    Cylinder,
+    Ellipsoid,
+    HalfSpace,
+    Sphere,
+    Superellipsoid,
+)
 
 __all__ = ["ExactDistance", "ExactResult", "to_coal"]
 
@@ -69,21 +83,36 @@ def _frame_z(u: np.ndarray) -> np.ndarray:
 CoalPiece = tuple[coal.CollisionGeometry, np.ndarray, np.ndarray]
 
 
+@functools.lru_cache(maxsize=64)
+def _meshed(shape: Shape) -> list[CoalPiece]:
+    """The conservative polytopes (escort.geometry.mesh) of ``shape``'s convex pieces, built
+    once per shape object (a run's judge, pre-flight check and exact backend share them)."""
+    return [
+        (polytope_to_coal(outer_polytope(piece)), np.eye(3), np.zeros(3))
+        for piece in convex_pieces(shape)
+    ]
+
+
+def _meshable(shape: Shape) -> bool:
+    """3-D shapes coal has no primitive for: measured on conservative polytopes."""
+    if shape.dim != 3:
+        return False
+    return isinstance(shape, Superellipsoid) or (
+        isinstance(shape, Intersection) and len(shape.shapes) > 1
+    )
+
+
 def to_coal(shape: Shape) -> list[CoalPiece]:
     """coal geometries ``(geometry, R, p)`` (placement in the shape frame) whose union is
-    ``shape``; raises :class:`ShapeError` if coal cannot represent it exactly."""
+    ``shape``: coal primitives, or conservative polytopes for 3-D superellipsoids and
+    intersections (module docstring); raises :class:`ShapeError` if coal cannot represent
+    it (planar ellipses, stadiums and superellipses)."""
     if isinstance(shape, Union):
-        out = []
-        for piece in shape.pieces():
-            out.extend(to_coal(piece))
-        return out
-    if isinstance(shape, Intersection):
-        if len(shape.shapes) == 1:
-            return to_coal(shape.shapes[0])
-        raise ShapeError(
-            "coal has no R-function intersection: use the distance estimator, "
-            "or a Box/Cylinder primitive"
-        )
+        return [part for piece in shape.pieces() for part in to_coal(piece)]
+    if isinstance(shape, Intersection) and len(shape.shapes) == 1:
+        return to_coal(shape.shapes[0])
+    if _meshable(shape):
+        return _meshed(shape)
     geometry = _primitive_to_coal(shape)
     if geometry is None:
         raise ShapeError(f"coal cannot represent {shape!r} exactly; use the distance estimator")

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from escort.errors import ShapeError
 from escort.geometry.checks import as_finite, as_nonnegative, as_rotation_matrix
 from escort.geometry.registry import register
-from escort.spatial import MovingFrame, as_point, as_rotation, exp_so3
+from escort.spatial import MovingFrame, as_point, as_rotation, cross3, exp_so3
 
 __all__ = [
     "MOTIONS",
@@ -334,13 +334,13 @@ class Swing(Motion):
         r = Rk @ self.offset
         omega = dtheta * self.axis
         alpha = ddtheta * self.axis
-        w_r = np.cross(omega, r)
+        w_r = cross3(omega, r)  # per step, per query: np.cross costs ~100 us here
         return MovingFrame(
             self.pivot + r,
             Rk @ self.R0,
             w_r,
             omega,
-            np.cross(alpha, r) + np.cross(omega, w_r),
+            cross3(alpha, r) + cross3(omega, w_r),
             alpha,
         )
 

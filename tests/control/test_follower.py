@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from escort.control.follower import TaskSpaceController
-from escort.control.inverse import DampedInverse
 from escort.errors import ControlError
 from escort.robots import kr16, planar_elbow
 from escort.sim.plant import Plant

@@ -56,7 +56,8 @@ def test_the_gain_along_the_lost_direction_is_bounded():
     b = U[:, -1]
     plain = DampedInverse(1e-3, region=0.0).factor(kin)
     variable = DampedInverse(1e-3).factor(kin)
-    assert plain.extra2 == 0.0 and variable.extra2 > 0.0
+    assert plain.extra2 == 0.0
+    assert variable.extra2 > 0.0
     assert np.linalg.norm(plain.solve(b)) == pytest.approx(sigma[-1] / (sigma[-1] ** 2 + 1e-6))
     assert np.linalg.norm(plain.solve(b)) > 400
     assert np.linalg.norm(variable.solve(b)) <= 1 / (2 * np.sqrt(variable.mu)) * (1 + 1e-9)
