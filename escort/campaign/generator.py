@@ -119,7 +119,13 @@ def _with_obstacles(robots: Parts, directory: Path, stem: str, text: str) -> Par
     the world and the judge are escort's own builds from the text."""
     import dataclasses
 
-    from escort.sim.build import AvoidanceParts, build_avoidance, build_obstacles, build_world
+    from escort.sim.build import (
+        AvoidanceParts,
+        build_avoidance,
+        build_inverse,
+        build_obstacles,
+        build_world,
+    )
     from escort.sim.schema import AvoidanceSpec
 
     path = directory / f"{stem}.toml"
@@ -130,7 +136,8 @@ def _with_obstacles(robots: Parts, directory: Path, stem: str, text: str) -> Par
     world, judge = build_world(
         scenario, robots.follower, robots.q0_follower, obstacles, robots.leader.robot
     )
-    avoidance = AvoidanceParts(av, world, build_avoidance(scenario, robots.follower, av), judge)
+    law = build_avoidance(scenario, robots.follower, av, build_inverse(scenario, robots.follower))
+    avoidance = AvoidanceParts(av, world, law, judge)
     return dataclasses.replace(robots, scenario=scenario, avoidance=avoidance)
 
 

@@ -334,7 +334,6 @@ def _avoidance(rng, env: Envelope) -> dict:
         "whole_robot": True,
         "leader_links": True,
         "self_collision": True,
-        "joint_limits": True,
     }
     return table
 

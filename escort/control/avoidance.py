@@ -17,10 +17,8 @@ and the unit normal n from the obstacle to the robot, and the step's
   raw ones: figure 5.3, example 5.35-5.36), computed as W = J^-T (sum_p J_p^T F_p) with one
   solve. W = [W_p; W_o]: W_p enters the position loop with n = W_p / |W_p| (6.89)-(6.92), W_o
   the orientation loop through F_o = B^-1 R^T W_o (5.34), (6.91).
-- Joint-limit accelerations u_c are joint accelerations, added to the follower's joint
-  acceleration as the first form of (6.97) writes them, ddq = u_2 + u_c. (Mapping them to the
-  end effector as forces, the second form, multiplies them by (J^T J)^-1, without bound
-  near a singularity: docs/control.md.)
+- The joint limits (6.97) are the follower law's (:mod:`escort.control.limits`): joint
+  accelerations, ddq = u_2 + u_c, not forces mapped to the end effector (docs/control.md).
 - gamma (6.47) on P (position) and beta (6.93) on P_o = S(F_o / |F_o|) (orientation), from
   backward differences of the projectors over control steps (:class:`ProjectorHistory`);
   optional, and the acceleration term separately so (6.4.1).
@@ -40,7 +38,7 @@ import numpy as np
 from escort.control.inverse import DampedInverse
 from escort.control.orientation import OrientationError
 from escort.control.projection import ProjectorHistory, free_space_projector, gamma
-from escort.control.repulsion import JointLimitField, RepulsiveField
+from escort.control.repulsion import RepulsiveField
 from escort.control.tracking import TrackingError
 from escort.robots.model import Kinematics
 from escort.sensing.contacts import Contacts
@@ -58,8 +56,7 @@ class AvoidanceOutput(NamedTuple):
     ``normal`` (3,) the contact normal n (zero away from obstacles); ``force`` (P,) the
     magnitudes per contact [m/s^2]; ``joint_force`` (nq,) the repulsion in joint space, what
     the joint-space law adds (5.21): sum J_p^T F_p for the whole robot, J_v^T W_p for the
-    end effector; ``joint_acceleration`` (nq,) [rad/s^2] the joint-limit push u_c (6.97),
-    which every law adds to its joint acceleration.
+    end effector.
     """
 
     extra_position: np.ndarray
@@ -71,7 +68,6 @@ class AvoidanceOutput(NamedTuple):
     normal: np.ndarray
     force: np.ndarray
     joint_force: np.ndarray
-    joint_acceleration: np.ndarray
 
 
 class Avoidance:
@@ -81,9 +77,8 @@ class Avoidance:
     rather than treat the end effector alone (6.3); ``kd``, ``kdo`` the controller's
     derivative gains (gamma and beta use them); ``dt`` [s] the control step (projector
     rates); ``inverse`` the follower law's damped inverse (J^-T of 5.33 and the contacts'
-    mobility); ``use_gamma`` include gamma/beta,
-    ``gamma_acceleration`` include their second-derivative term; ``joint_limits`` an optional
-    :class:`JointLimitField`; ``planar`` position rows only; ``orientation_loop`` whether the
+    mobility); ``use_gamma`` include gamma/beta, ``gamma_acceleration`` include their
+    second-derivative term; ``planar`` position rows only; ``orientation_loop`` whether the
     follower law has an orientation loop for F_o + beta (the task-space law does, the
     joint-space one does not).
     """
@@ -99,7 +94,6 @@ class Avoidance:
         inverse: DampedInverse | None = None,
         use_gamma: bool = False,
         gamma_acceleration: bool = False,
-        joint_limits: JointLimitField | None = None,
         planar: bool = False,
         orientation_loop: bool = True,
     ) -> None:
@@ -110,7 +104,6 @@ class Avoidance:
         self.inverse = DampedInverse(rows=self.rows) if inverse is None else inverse
         self.use_gamma = use_gamma
         self.gamma_acceleration = gamma_acceleration
-        self.joint_limits = joint_limits
         self.planar = planar
         self.orientation_loop = orientation_loop
         self.position_history = ProjectorHistory(dt)
@@ -148,9 +141,6 @@ class Avoidance:
         orientation = error.orientation if self.orientation_loop else None
         if orientation is not None and self.whole_robot:
             extra_orientation, beta = self._orientation_terms(orientation, W, key)
-        limit_push = (
-            self._zero_joints(kin) if self.joint_limits is None else self.joint_limits(kin.q)
-        )
         return AvoidanceOutput(
             extra_position=W[:3] + g,
             extra_orientation=extra_orientation,
@@ -161,12 +151,7 @@ class Avoidance:
             normal=n,
             force=F,
             joint_force=joint_force,
-            joint_acceleration=limit_push,
         )
-
-    @staticmethod
-    def _zero_joints(kin: Kinematics) -> np.ndarray:
-        return np.zeros(len(kin.q))
 
     @staticmethod
     def _point_jacobians(kin: Kinematics, contacts: Contacts) -> np.ndarray:

@@ -30,6 +30,7 @@ import numpy as np
 from escort.control.avoidance import AvoidanceOutput
 from escort.control.effort import prioritized_torque
 from escort.control.inverse import EXTRA, REGION, DampedFactor, DampedInverse
+from escort.control.limits import JointLimits
 from escort.control.orientation import orientation_command
 from escort.control.tracking import TrackingError, tracking_error
 from escort.errors import ControlError
@@ -43,7 +44,9 @@ class ControlOutput(NamedTuple):
     ``tau`` (nq,) [N m] joint torques; ``ddq`` (nq,) commanded joint accelerations;
     ``U`` (6,) or (2,) commanded task acceleration (the joint-space law: ddq);
     ``error`` the step's :class:`TrackingError`; ``tracking_scale``, ``avoidance_scale``
-    the scales that fitted the torques into the limits (:mod:`escort.control.effort`).
+    the scales that fitted the torques into the limits (:mod:`escort.control.effort`);
+    ``limited`` whether the joint limits' envelope clipped the command
+    (:mod:`escort.control.limits`).
     """
 
     tau: np.ndarray
@@ -52,6 +55,7 @@ class ControlOutput(NamedTuple):
     error: TrackingError
     tracking_scale: float = 1.0
     avoidance_scale: float = 1.0
+    limited: bool = False
 
 
 class FollowerController(ABC):
@@ -103,6 +107,20 @@ def positive(name: str, value: float) -> float:
     return value
 
 
+def enforce_limits(
+    limits: JointLimits | None, out: ControlOutput, kin: Kinematics
+) -> ControlOutput:
+    """``out`` with its joint acceleration clipped to the joint limits' envelope and its
+    torque recomputed, M ddq + C dq + G (the plant clips what exceeds the torque limits)."""
+    if limits is None:
+        return out
+    ddq = limits.enforce(out.ddq, kin.q, kin.dq)
+    if ddq is out.ddq:
+        return out
+    M, h = kin.dynamics()
+    return out._replace(tau=M @ ddq + h, ddq=ddq, limited=True)
+
+
 class TaskSpaceController(FollowerController):
     """Resolved-acceleration tracking of the reference pose (sections 5.6-5.7, 6.3).
 
@@ -114,8 +132,10 @@ class TaskSpaceController(FollowerController):
     (I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)) that the task leaves free (the
     self-motion of a redundant robot, the lost direction at a singularity), with
     ``posture`` (nq,) [rad] the follower's first commanded configuration unless given.
-    ``torque_limits`` (nq,) [N m]: when the torques do not fit, the tracking part is scaled
-    before the avoidance part (:mod:`escort.control.effort`; None or inf: no limit).
+    ``limits`` the joint limits (:mod:`escort.control.limits`: the velocity envelope and
+    the optional (6.97) field; None: none). ``torque_limits`` (nq,) [N m]: when the torques
+    do not fit, the tracking part is scaled before the avoidance part
+    (:mod:`escort.control.effort`; None or inf: no limit).
     """
 
     def __init__(
@@ -132,6 +152,7 @@ class TaskSpaceController(FollowerController):
         posture_kp: float = POSTURE_KP,
         posture_kd: float = POSTURE_KD,
         posture: np.ndarray | None = None,
+        limits: JointLimits | None = None,
         planar: bool = False,
         torque_limits: np.ndarray | None = None,
     ) -> None:
@@ -151,6 +172,7 @@ class TaskSpaceController(FollowerController):
                 raise ControlError(f"{name} must be >= 0 and finite, got {value}")
         self.posture_kp, self.posture_kd = float(posture_kp), float(posture_kd)
         self.posture = None if posture is None else np.array(posture, dtype=float)
+        self.limits = limits
         self.torque_limits = effective_limits(torque_limits)
 
     def command(
@@ -167,8 +189,9 @@ class TaskSpaceController(FollowerController):
         The tracking part is ddq_track = J^# (U - Jdot dq) plus the posture term; the
         avoidance part ddq_avoid = J^# U_avoid + u_c, where U_avoid = [W_p + gamma;
         R B(Phi_e) (F_o + beta)] (the orientation loop's extra term inside R B (.) as in
-        (6.91)) and u_c the joint-limit push, a joint acceleration (6.97). The torque is
-        M (ddq_track + ddq_avoid) + C dq + G, scaled within the torque limits tracking first.
+        (6.91)) and u_c the joint-limit field (6.97). The torque is
+        M (ddq_track + ddq_avoid) + C dq + G, scaled within the torque limits tracking first;
+        the joint limits' envelope clips the result (:mod:`escort.control.limits`).
         """
         if error is None:
             error = tracking_error(kin, ref)
@@ -185,8 +208,9 @@ class TaskSpaceController(FollowerController):
             U_track = U_p[:rows]
         ddq_track = factor.solve(U_track - kin.jdot_dq[:rows]) + self._posture_term(factor, kin)
         M, h = kin.dynamics()
+        u_c = None if self.limits is None else self.limits.push(kin.q)
         if avoidance is None:
-            if self.torque_limits is None:
+            if self.torque_limits is None and self.limits is None:
                 return ControlOutput(M @ ddq_track + h, ddq_track, U_track, error)
             U_avoid = np.zeros(rows)
             ddq_avoid = np.zeros_like(ddq_track)
@@ -200,14 +224,19 @@ class TaskSpaceController(FollowerController):
                 U_avoid = np.concatenate([avoidance.extra_position, _ZERO3])
             else:
                 U_avoid = avoidance.extra_position[:rows]
-            ddq_avoid = factor.solve(U_avoid) + avoidance.joint_acceleration
+            ddq_avoid = factor.solve(U_avoid)
+        if u_c is not None:
+            ddq_avoid = ddq_avoid + u_c
         if self.torque_limits is None:
-            ddq = ddq_track + ddq_avoid
-            return ControlOutput(M @ ddq + h, ddq, U_track + U_avoid, error)
-        effort = prioritized_torque(M, h, ddq_track, ddq_avoid, self.torque_limits)
-        ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
-        U = effort.tracking * U_track + effort.avoidance * U_avoid
-        return ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)
+            out = ControlOutput(
+                M @ (ddq_track + ddq_avoid) + h, ddq_track + ddq_avoid, U_track + U_avoid, error
+            )
+        else:
+            effort = prioritized_torque(M, h, ddq_track, ddq_avoid, self.torque_limits)
+            ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
+            U = effort.tracking * U_track + effort.avoidance * U_avoid
+            out = ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)
+        return enforce_limits(self.limits, out, kin)
 
     def _posture_term(self, factor: DampedFactor, kin: Kinematics) -> np.ndarray | float:
         """(I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)), or 0 when both gains

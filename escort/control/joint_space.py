@@ -21,8 +21,10 @@ from escort.control.follower import (
     ControlOutput,
     FollowerController,
     effective_limits,
+    enforce_limits,
     positive,
 )
+from escort.control.limits import JointLimits
 from escort.control.tracking import TrackingError, tracking_error
 from escort.robots.model import Kinematics, Robot
 from escort.spatial import MovingFrame
@@ -33,7 +35,8 @@ class JointSpaceController(FollowerController):
 
     ``kp`` [1/s^2], ``kd`` [1/s] scalar joint gains; ``project`` an optional callable
     ``project(x_d, t) -> x_d'`` moving the reference out of the obstacles as they are at
-    time t [s] (5.23).
+    time t [s] (5.23); ``limits`` the joint limits (:mod:`escort.control.limits`): the
+    (6.97) field joins the repulsion, the envelope clips the command.
     """
 
     def __init__(
@@ -43,6 +46,7 @@ class JointSpaceController(FollowerController):
         kd: float,
         *,
         project: Callable[[np.ndarray, float], np.ndarray] | None = None,
+        limits: JointLimits | None = None,
         torque_limits: np.ndarray | None = None,
     ) -> None:
         self.robot = robot
@@ -50,6 +54,7 @@ class JointSpaceController(FollowerController):
         self.kd = positive("kd", kd)
         self.project = project
         self.q_d: np.ndarray | None = None
+        self.limits = limits
         self.torque_limits = effective_limits(torque_limits)
 
     def desired_joints(self, kin: Kinematics, ref: MovingFrame, t: float) -> np.ndarray:
@@ -75,20 +80,21 @@ class JointSpaceController(FollowerController):
     ) -> ControlOutput:
         """Torques for (5.21): the repulsion enters in joint space, ``avoidance.joint_force``
         (J_v^T F_rep for a force on the tool point, sum J_p^T F_p for the whole robot) plus
-        the joint-limit push ``avoidance.joint_acceleration`` (6.97)."""
+        the joint-limit field (6.97); the envelope of ``limits`` clips the result."""
         q_d = self.desired_joints(kin, ref, t)
         track = -self.kp * (kin.q - q_d) - self.kd * kin.dq
-        if avoidance is None:
-            avoid = np.zeros_like(track)
-        else:
-            avoid = avoidance.joint_force + avoidance.joint_acceleration
+        avoid = np.zeros_like(track) if avoidance is None else avoidance.joint_force
+        u_c = None if self.limits is None else self.limits.push(kin.q)
+        if u_c is not None:
+            avoid = avoid + u_c
         if error is None:
             error = tracking_error(kin, ref)
         if self.torque_limits is not None:
             effort = prioritized_torque(*kin.dynamics(), track, avoid, self.torque_limits)
             ddq = effort.tracking * track + effort.avoidance * avoid
-            return ControlOutput(effort.tau, ddq, ddq, error, effort.tracking, effort.avoidance)
-        ddq = track + avoid if avoidance is not None else track
-        M, h = kin.dynamics()
-        tau = M @ ddq + h
-        return ControlOutput(tau, ddq, ddq, error)
+            out = ControlOutput(effort.tau, ddq, ddq, error, effort.tracking, effort.avoidance)
+        else:
+            ddq = track + avoid
+            M, h = kin.dynamics()
+            out = ControlOutput(M @ ddq + h, ddq, ddq, error)
+        return enforce_limits(self.limits, out, kin)

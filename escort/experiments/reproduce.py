@@ -445,9 +445,12 @@ def claim_67(with_gamma: Result, without: Result, with_acceleration: Result) -> 
             + (
                 f"the run stops at t = {acc['duration_s']:.2f} s ({acc['stop_reason']})"
                 if acc["interrupted"]
-                else f"RMS projected error {acc['rms_projected_position_error_m'] * 1e3:.2f} mm"
+                else f"RMS projected error {acc['rms_projected_position_error_m'] * 1e3:.2f} mm, "
+                f"worse than without gamma at all ({b * 1e3:.2f} mm)"
             ),
-            True,
+            # not implementable: it either drives the run out of control or does worse than
+            # leaving gamma out
+            bool(acc["interrupted"] or acc["rms_projected_position_error_m"] > b),
         ),
     ]
 

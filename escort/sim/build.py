@@ -21,6 +21,7 @@ from escort.control.follower import FollowerController, TaskSpaceController
 from escort.control.inverse import DampedInverse
 from escort.control.joint_space import JointSpaceController
 from escort.control.leader import Leader
+from escort.control.limits import JointEnvelope, JointLimits
 from escort.control.objective import LookAt, Mirror, Objective, Offset
 from escort.control.repulsion import (
     DistanceField,
@@ -220,7 +221,7 @@ def build_plant(scenario: Scenario, role: str, robot: Robot) -> Plant:
         integrator=run.integrator,
         substeps=run.plant_substeps,
         friction=robot_spec.friction,
-        torque_limits=robot_spec.torque_limits,
+        torque_limits=np.inf if robot_spec.torque_limits is False else robot_spec.torque_limits,
     )
 
 
@@ -336,15 +337,6 @@ def build_avoidance(
 ) -> Avoidance:
     """The avoidance law of ``[avoidance]`` for the follower's law of ``[follower.controller]``,
     mapping through the follower law's ``inverse``."""
-    limits = None
-    if av.joint_limits:
-        limits = JointLimitField(
-            follower.lower,
-            follower.upper,
-            av.joint_limit_eta,
-            np.deg2rad(av.joint_limit_rho0_deg),
-            max_force=av.max_force,
-        )
     c = scenario.spec.follower.controller
     task = isinstance(c, schema.TaskSpaceSpec)
     if isinstance(c, schema.TaskSpaceSpec):
@@ -360,7 +352,6 @@ def build_avoidance(
         inverse=inverse,
         use_gamma=use_gamma,
         gamma_acceleration=gamma_acceleration,
-        joint_limits=limits,
         planar=follower.planar,
         orientation_loop=task,
     )
@@ -387,6 +378,36 @@ def reference_projection(
     return project
 
 
+def build_limits(scenario: Scenario, follower: Robot) -> JointLimits | None:
+    """The follower law's joint limits of ``[follower.controller]``: the velocity envelope
+    and the optional (6.97) field (:mod:`escort.control.limits`), the field capped as the
+    obstacles' fields are."""
+    spec = scenario.spec.follower.controller
+    envelope = None
+    if spec.joint_limits or spec.speed_limits:
+        envelope = JointEnvelope(
+            follower.lower,
+            follower.upper,
+            follower.velocity_limit,
+            positions=spec.joint_limits,
+            speeds=spec.speed_limits,
+            braking_time=spec.braking_time,
+        )
+    field = None
+    if spec.joint_limit_field:
+        av = scenario.spec.avoidance
+        field = JointLimitField(
+            follower.lower,
+            follower.upper,
+            spec.joint_limit_eta,
+            np.deg2rad(spec.joint_limit_rho0_deg),
+            max_force=schema.AvoidanceSpec().max_force if av is None else av.max_force,
+        )
+    if envelope is None and field is None:
+        return None
+    return JointLimits(envelope, field)
+
+
 def build_controller(
     scenario: Scenario,
     follower: Robot,
@@ -407,6 +428,7 @@ def build_controller(
                 inverse=inverse,
                 posture_kp=spec.posture_kp,
                 posture_kd=spec.posture_kd,
+                limits=build_limits(scenario, follower),
                 planar=follower.planar,
                 torque_limits=torque_limits,
             )
@@ -414,7 +436,12 @@ def build_controller(
         if spec.projected_reference:
             project = reference_projection(obstacles, spec.projection_margin)
         return JointSpaceController(
-            follower, spec.kp, spec.kd, project=project, torque_limits=torque_limits
+            follower,
+            spec.kp,
+            spec.kd,
+            project=project,
+            limits=build_limits(scenario, follower),
+            torque_limits=torque_limits,
         )
     except ControlError as exc:
         raise scenario.fail(["follower", "controller"], str(exc)) from exc

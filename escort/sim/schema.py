@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, m
 
 from escort.control.follower import POSTURE_KD, POSTURE_KP
 from escort.control.inverse import EXTRA, REGION
+from escort.control.limits import BRAKING_TIME
 from escort.spatial import quaternion_matrix, rpy_matrix
 
 
@@ -158,7 +159,10 @@ class RobotSpec(Strict):
     friction: NonNegativeGain | None = Field(
         default=None, description="viscous, N m s/rad per joint"
     )
-    torque_limits: Gain | None = Field(default=None, description="N m per joint")
+    torque_limits: Gain | Literal[False] | None = Field(
+        default=None,
+        description="N m per joint (default: the robot model's; false: none)",
+    )
 
 
 class LeaderSpec(RobotSpec):
@@ -170,7 +174,25 @@ class LeaderSpec(RobotSpec):
 # ---- follower ----------------------------------------------------------------------------
 
 
-class TaskSpaceSpec(Strict):
+class LimitsSpec(Strict):
+    """The follower law's joint limits (escort.control.limits)."""
+
+    joint_limits: bool = Field(
+        default=True,
+        description="no joint moves towards a limit faster than it can stop at it",
+    )
+    speed_limits: bool = Field(default=True, description="no joint faster than its rated speed")
+    braking_time: PositiveFloat = Field(
+        default=BRAKING_TIME, description="s to reach or shed the rated speed"
+    )
+    joint_limit_field: bool = Field(
+        default=False, description="the thesis's joint-limit field (6.96)-(6.97) as well"
+    )
+    joint_limit_eta: PositiveFloat = Field(default=1.0, description="the field's gain, rad^3/s^2")
+    joint_limit_rho0_deg: PositiveFloat = Field(default=10.0, description="its range, deg")
+
+
+class TaskSpaceSpec(LimitsSpec):
     """Task-space controller (6.20): scalar gains kp, kd (position), kpo, kdo (orientation)."""
 
     kind: Literal["task_space"] = "task_space"
@@ -199,7 +221,7 @@ class TaskSpaceSpec(Strict):
     )
 
 
-class JointSpaceSpec(Strict):
+class JointSpaceSpec(LimitsSpec):
     """The joint-space baseline of section 5.9 (5.21)/(5.23)."""
 
     kind: Literal["joint_space"]
@@ -255,8 +277,28 @@ class ObstacleSpec(Strict):
     )
 
 
+#: [avoidance] keys that moved to [follower.controller] (the follower law's limits).
+MOVED_TO_CONTROLLER = {
+    "joint_limits": "joint_limit_field",
+    "joint_limit_eta": "joint_limit_eta",
+    "joint_limit_rho0_deg": "joint_limit_rho0_deg",
+}
+
+
 class AvoidanceSpec(Strict):
     """Repulsive fields and what they act on (chapters 5-6)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved_keys(cls, data: Any) -> Any:
+        moved = [k for k in MOVED_TO_CONTROLLER if isinstance(data, dict) and k in data]
+        if moved:
+            new = ", ".join(MOVED_TO_CONTROLLER[k] for k in moved)
+            raise ValueError(
+                f"{', '.join(moved)} moved to [follower.controller] as {new} (the follower "
+                "law keeps the joint limits, and they are on by default): docs/scenarios.md"
+            )
+        return data
 
     field: Literal["distance", "ttc"] = "distance"
     eta: PositiveFloat = 1.0
@@ -291,9 +333,6 @@ class AvoidanceSpec(Strict):
     )
     leader_links: bool = False
     self_collision: bool = False
-    joint_limits: bool = False
-    joint_limit_eta: PositiveFloat = 1.0
-    joint_limit_rho0_deg: PositiveFloat = 10.0
     backend: Literal["estimator", "exact"] = "estimator"
     estimator: dict[str, Any] = Field(default_factory=dict)
 

@@ -158,7 +158,7 @@ def test_non_finite_state_stops_and_says_where(tmp_path, monkeypatch):
     result = runner.run(load_scenario(SCENARIO_71), out_dir=tmp_path / "nan", duration=1.0)
     assert result.interrupted
     assert "non-finite" in result.stop_reason
-    assert "t = 0.0390 s" in result.stop_reason
+    assert "at t = 0.0400 s (step 39)" in result.stop_reason  # the state after step 39
     assert result.summary["nan_steps"] == 1
     assert np.all(np.isfinite(np.load(tmp_path / "nan" / "log.npz")["follower_q"]))
 
