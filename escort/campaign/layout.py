@@ -419,7 +419,15 @@ def draw_layout(rng: np.random.Generator, env: Envelope, duration: float, stem: 
 
 
 def _controller(rng) -> dict:
-    """The follower's task-space law with the thesis's gains (kp 64-100, critically damped)."""
+    """The follower's task-space law with the thesis's gains (kp 64-100, critically damped),
+    the joint-limit field (6.97) on top of the default joint-limit envelope."""
     kp = float(rng.uniform(64.0, 100.0))
     kd = 2.0 * math.sqrt(kp)
-    return {"kind": "task_space", "kp": kp, "kd": kd, "kpo": kp, "kdo": kd}
+    return {
+        "kind": "task_space",
+        "kp": kp,
+        "kd": kd,
+        "kpo": kp,
+        "kdo": kd,
+        "joint_limit_field": True,
+    }

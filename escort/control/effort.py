@@ -1,14 +1,17 @@
-"""Torques within the actuators' limits, with obstacle avoidance before tracking.
+"""Torques within the actuators' limits and accelerations within the joint limits' envelope,
+with obstacle avoidance before tracking.
 
 A follower law commands u = M(q) (ddq_track + ddq_avoid) + C(q, dq) dq + G(q) (6.20): the
 tracking part follows the reference, the avoidance part is the repulsion (and gamma) of
-chapter 6. When u does not fit the torque limits |u_i| <= u_max,i, clipping it joint by joint
-(as the plant does) bends both parts alike, and a hard push from an obstacle can be lost to
-a tracking demand. :func:`prioritized_torque` scales instead: first the tracking part by the
-largest a in [0, 1] that fits, then, if even a = 0 does not fit, the avoidance part by the
-largest b in [0, 1]; whatever still does not fit (gravity and Coriolis torques beyond the
-limits) is left to the plant's clipping. Each joint's torque is affine in a (and in b), so
-the largest scale is the minimum over joints of the bound each one sets.
+chapter 6. When u does not fit the torque limits |u_i| <= u_max,i, or ddq does not fit the
+joint limits' envelope lo <= ddq <= hi (:mod:`escort.control.limits`), clipping it joint by
+joint bends both parts alike, and a hard push from an obstacle can be lost to a tracking
+demand. :func:`prioritized_torque` scales instead: first the tracking part by the largest a
+in [0, 1] that fits both, then, if even a = 0 does not fit, the avoidance part by the
+largest b in [0, 1]. Each joint's torque and acceleration are affine in a (and in b), so the
+largest scale is the minimum over joints of the bound each one sets. Whatever still does
+not fit (gravity and Coriolis torques beyond the limits, a joint that must brake) is left to
+the envelope's clip and to the plant's torque clipping.
 """
 
 from __future__ import annotations
@@ -29,16 +32,21 @@ class Effort(NamedTuple):
     avoidance: float
 
 
-def largest_scale(base: np.ndarray, part: np.ndarray, limits: np.ndarray) -> float:
-    """The largest s in [0, 1] with |base + s part| <= limits for every joint (0 when even
-    s = 0 does not fit)."""
-    if np.all(np.abs(base + part) <= limits):
+def largest_scale(
+    base: np.ndarray, part: np.ndarray, high: np.ndarray, low: np.ndarray | None = None
+) -> float:
+    """The largest s in [0, 1] with low <= base + s part <= high for every joint (``low``
+    defaults to -high; 0 when even s = 0 does not fit)."""
+    if low is None:
+        low = -high
+    total = base + part
+    if np.all((total <= high) & (total >= low)):
         return 1.0
-    if np.any(np.abs(base) > limits):
+    if np.any((base > high) | (base < low)):
         return 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.where(part > 0.0, (limits - base) / part, np.inf)
-        down = np.where(part < 0.0, (-limits - base) / part, np.inf)
+        up = np.where(part > 0.0, (high - base) / part, np.inf)
+        down = np.where(part < 0.0, (low - base) / part, np.inf)
     return float(np.clip(min(up.min(), down.min()), 0.0, 1.0))
 
 
@@ -47,11 +55,22 @@ def prioritized_torque(
     h: np.ndarray,
     ddq_track: np.ndarray,
     ddq_avoid: np.ndarray,
-    limits: np.ndarray,
+    limits: np.ndarray | None,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Effort:
-    """u = M (a ddq_track + b ddq_avoid) + h within ``limits`` (nq,) [N m], tracking scaled
-    first (module docstring)."""
+    """u = M (a ddq_track + b ddq_avoid) + h within the torque ``limits`` (nq,) [N m] (None:
+    none) and a ddq_track + b ddq_avoid within the acceleration ``bounds`` (lo, hi) (nq,)
+    [rad/s^2] (None: none), tracking scaled first (module docstring)."""
     track, avoid = M @ ddq_track, M @ ddq_avoid
-    a = largest_scale(h + avoid, track, limits)
-    b = 1.0 if a > 0.0 else largest_scale(h, avoid, limits)
+    a = b = 1.0
+    if limits is not None:
+        a = largest_scale(h + avoid, track, limits)
+    if bounds is not None:
+        lo, hi = bounds
+        a = min(a, largest_scale(ddq_avoid, ddq_track, hi, lo))
+    if a == 0.0:
+        if limits is not None:
+            b = largest_scale(h, avoid, limits)
+        if bounds is not None:
+            b = min(b, largest_scale(np.zeros_like(ddq_avoid), ddq_avoid, hi, lo))
     return Effort(h + b * avoid + a * track, a, b)

@@ -190,8 +190,9 @@ class TaskSpaceController(FollowerController):
         avoidance part ddq_avoid = J^# U_avoid + u_c, where U_avoid = [W_p + gamma;
         R B(Phi_e) (F_o + beta)] (the orientation loop's extra term inside R B (.) as in
         (6.91)) and u_c the joint-limit field (6.97). The torque is
-        M (ddq_track + ddq_avoid) + C dq + G, scaled within the torque limits tracking first;
-        the joint limits' envelope clips the result (:mod:`escort.control.limits`).
+        M (ddq_track + ddq_avoid) + C dq + G, scaled within the torque limits and the joint
+        limits' envelope tracking first; the envelope clips what still does not fit
+        (:mod:`escort.control.effort`, :mod:`escort.control.limits`).
         """
         if error is None:
             error = tracking_error(kin, ref)
@@ -227,12 +228,13 @@ class TaskSpaceController(FollowerController):
             ddq_avoid = factor.solve(U_avoid)
         if u_c is not None:
             ddq_avoid = ddq_avoid + u_c
-        if self.torque_limits is None:
+        bounds = None if self.limits is None else self.limits.bounds(kin.q, kin.dq)
+        if self.torque_limits is None and bounds is None:
             out = ControlOutput(
                 M @ (ddq_track + ddq_avoid) + h, ddq_track + ddq_avoid, U_track + U_avoid, error
             )
         else:
-            effort = prioritized_torque(M, h, ddq_track, ddq_avoid, self.torque_limits)
+            effort = prioritized_torque(M, h, ddq_track, ddq_avoid, self.torque_limits, bounds)
             ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
             U = effort.tracking * U_track + effort.avoidance * U_avoid
             out = ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)

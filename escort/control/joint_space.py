@@ -89,8 +89,10 @@ class JointSpaceController(FollowerController):
             avoid = avoid + u_c
         if error is None:
             error = tracking_error(kin, ref)
-        if self.torque_limits is not None:
-            effort = prioritized_torque(*kin.dynamics(), track, avoid, self.torque_limits)
+        bounds = None if self.limits is None else self.limits.bounds(kin.q, kin.dq)
+        if self.torque_limits is not None or bounds is not None:
+            M, h = kin.dynamics()
+            effort = prioritized_torque(M, h, track, avoid, self.torque_limits, bounds)
             ddq = effort.tracking * track + effort.avoidance * avoid
             out = ControlOutput(effort.tau, ddq, ddq, error, effort.tracking, effort.avoidance)
         else:

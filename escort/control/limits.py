@@ -26,9 +26,10 @@ the envelope within ``time_constant``:
 A joint inside its envelope, far from its limits, is left alone. A joint that starts within
 its range can never leave it (its allowed speed towards a limit vanishes there); one that
 starts outside (``[scenario] allow_initial_outside_limits``) is brought back at the braking
-speed. The clip acts after the torques were fitted to their limits (the laws in
-:mod:`escort.control.follower` and :mod:`escort.control.joint_space`): the joint limits come
-before avoidance, which comes before tracking.
+speed. The laws in :mod:`escort.control.follower` and :mod:`escort.control.joint_space`
+fit their command into this range and the torque limits together, scaling tracking before
+avoidance (:func:`escort.control.effort.prioritized_torque`), and clip what still does not
+fit: the joint limits come before avoidance, which comes before tracking.
 """
 
 from __future__ import annotations
@@ -88,8 +89,9 @@ class JointEnvelope:
         low = np.where(np.isfinite(self.lower), low, np.inf)
         return -np.minimum(self.speed, low), np.minimum(self.speed, high)
 
-    def clip(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """``ddq`` (nq,) [rad/s^2] clipped to the envelope's range at (q, dq).
+    def bounds(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (nq,) [rad/s^2]: the envelope's range of joint accelerations at (q, dq),
+        lo <= hi (module docstring).
 
         On the braking curves the bound includes the curve's own rate, -a (dq / v) towards
         a limit (at most a), so that a joint following the curve does not lag behind it by
@@ -103,7 +105,12 @@ class JointEnvelope:
             along_low = np.where(on_low, np.clip(-dq / np.abs(v_low), 0.0, 1.0), 0.0)
         lo = (v_low - dq) * self.rate + a * np.nan_to_num(along_low, nan=1.0)
         hi = (v_high - dq) * self.rate - a * np.nan_to_num(along_high, nan=1.0)
-        return np.minimum(np.maximum(ddq, lo), np.maximum(hi, lo))
+        return lo, np.maximum(hi, lo)
+
+    def clip(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """``ddq`` (nq,) [rad/s^2] clipped to the envelope's range at (q, dq)."""
+        lo, hi = self.bounds(q, dq)
+        return np.minimum(np.maximum(ddq, lo), hi)
 
 
 class JointLimits:
@@ -118,6 +125,10 @@ class JointLimits:
     def push(self, q: np.ndarray) -> np.ndarray | None:
         """u_c (nq,) [rad/s^2] of the (6.97) field at q, or None without one."""
         return None if self.field is None else self.field(q)
+
+    def bounds(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The envelope's (lo, hi) joint accelerations [rad/s^2] at (q, dq), or None."""
+        return None if self.envelope is None else self.envelope.bounds(q, dq)
 
     def enforce(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """``ddq`` clipped to the envelope (the same array when nothing was clipped)."""

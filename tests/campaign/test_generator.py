@@ -64,7 +64,7 @@ def test_generated_scenes_are_inside_the_envelope(scenes):
         assert env.obstacles[0] <= len(obstacles) <= env.obstacles[1]
         av = data["avoidance"]
         assert all(av[k] for k in ("whole_robot", "leader_links", "self_collision"))
-        assert "joint_limits" not in data["follower"].get("controller", {})  # on by default
+        assert data["follower"]["controller"]["joint_limit_field"]
         assert len(data["follower"]["torque_limits"]) in (6, 7)
         for o in obstacles:
             shape = shape_from_table(o["shape"], "shape")
