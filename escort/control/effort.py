@@ -7,11 +7,14 @@ chapter 6. When u does not fit the torque limits |u_i| <= u_max,i, or ddq does n
 joint limits' envelope lo <= ddq <= hi (:mod:`escort.control.limits`), clipping it joint by
 joint bends both parts alike, and a hard push from an obstacle can be lost to a tracking
 demand. :func:`prioritized_torque` scales instead: first the tracking part by the largest a
-in [0, 1] that fits both, then, if even a = 0 does not fit, the avoidance part by the
-largest b in [0, 1]. Each joint's torque and acceleration are affine in a (and in b), so the
-largest scale is the minimum over joints of the bound each one sets. Whatever still does
-not fit (gravity and Coriolis torques beyond the limits, a joint that must brake) is left to
-the envelope's clip and to the plant's torque clipping.
+in [0, 1] that fits both (on top of the avoidance part clipped to the envelope), then, if
+even a = 0 does not fit the torques, the avoidance part by the largest b in [0, 1]. Each
+joint's torque and acceleration are affine in a (and in b), so the largest scale is the
+minimum over joints of the bound each one sets. The envelope never scales the avoidance
+part as a whole: one joint at its rated speed would then stop every other joint's escape
+(a UR5 elbow at 3.15 rad/s coasted 80 mm into a ball so); the law's final clip bounds it
+joint by joint. Whatever still does not fit (gravity and Coriolis torques beyond the
+limits, a joint that must brake) is left to that clip and to the plant's torque clipping.
 """
 
 from __future__ import annotations
@@ -60,17 +63,15 @@ def prioritized_torque(
 ) -> Effort:
     """u = M (a ddq_track + b ddq_avoid) + h within the torque ``limits`` (nq,) [N m] (None:
     none) and a ddq_track + b ddq_avoid within the acceleration ``bounds`` (lo, hi) (nq,)
-    [rad/s^2] (None: none), tracking scaled first (module docstring)."""
+    [rad/s^2] (None: none), tracking scaled first; only the torques scale the avoidance
+    part (module docstring)."""
     track, avoid = M @ ddq_track, M @ ddq_avoid
     a = b = 1.0
     if limits is not None:
         a = largest_scale(h + avoid, track, limits)
     if bounds is not None:
         lo, hi = bounds
-        a = min(a, largest_scale(ddq_avoid, ddq_track, hi, lo))
-    if a == 0.0:
-        if limits is not None:
-            b = largest_scale(h, avoid, limits)
-        if bounds is not None:
-            b = min(b, largest_scale(np.zeros_like(ddq_avoid), ddq_avoid, hi, lo))
+        a = min(a, largest_scale(np.clip(ddq_avoid, lo, hi), ddq_track, hi, lo))
+    if a == 0.0 and limits is not None:
+        b = largest_scale(h, avoid, limits)
     return Effort(h + b * avoid + a * track, a, b)

@@ -61,12 +61,24 @@ def test_tracking_is_scaled_before_avoidance(seed):
         assert not (fits(M @ more + h, -limits, limits, 0.0) and fits(more, lo, hi, 0.0))
 
 
-def test_avoidance_is_scaled_only_when_it_does_not_fit_alone():
+def test_avoidance_is_scaled_only_when_its_torque_does_not_fit_alone():
     M, h = np.eye(2), np.zeros(2)
     track, avoid = np.array([1.0, 0.0]), np.array([0.0, 4.0])
-    effort = prioritized_torque(M, h, track, avoid, None, (np.array([-1.0, -1.0]), np.ones(2)))
+    effort = prioritized_torque(M, h, track, avoid, np.ones(2))
     assert effort.tracking == 0.0
     assert effort.avoidance == pytest.approx(0.25)
+
+
+def test_the_envelope_scales_tracking_but_not_avoidance():
+    """One joint at its envelope's bound must not stop the other joints' avoidance: the
+    avoidance part is left whole (the law clips it joint by joint), tracking gets what is
+    left on top of the clipped avoidance."""
+    M, h = np.eye(3), np.zeros(3)
+    track, avoid = np.array([1.0, 1.0, 0.0]), np.array([2.0, -3.0, 5.0])
+    lo, hi = -np.full(3, 10.0), np.array([0.5, 10.0, 10.0])  # joint 1 can hardly speed up
+    effort = prioritized_torque(M, h, track, avoid, None, (lo, hi))
+    assert effort.avoidance == 1.0
+    assert effort.tracking == 0.0  # clipped avoidance already fills joint 1's range
 
 
 def test_a_command_that_fits_is_left_whole():
