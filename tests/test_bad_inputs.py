@@ -234,6 +234,30 @@ def test_a_bad_scenario_file(case, text, expected, tmp_path, capsys, earlier):
     assert not [p for p in run_dir.parent.iterdir() if p.name != run_dir.name]  # no staging
 
 
+@pytest.mark.parametrize(
+    ("case", "needle", "expected"),
+    [
+        ("torque limits of the wrong length", "torque_limits = [", "follower.torque_limits"),
+        (
+            "a ball through the follower at the start",
+            'initial = { branch = "right/up/noflip", off',
+            "start in contact",
+        ),
+    ],
+    ids=["built", "pre-flight"],
+)
+def test_overridden_runs_cite_the_line_of_the_file(case, needle, expected, tmp_path, capsys):
+    """--duration and --seed rewrite the scenario's text (a header line, a seed line added
+    where the file has none): the messages still cite the lines of the file the user has."""
+    text = edit(dict((c, t) for c, t, _ in SCENARIOS)[case], "seed = 0\n", "")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    line = next(n for n, t in enumerate(text.splitlines(), 1) if t.startswith(needle))
+    for flags in ([], ["--duration", "0.05"], ["--duration", "0.05", "--seed", "3"]):
+        err = exits_2_with(capsys, ["run", str(path), "--quiet", *flags], expected)
+        assert err.startswith(f"escort: {path}, line {line}: "), (flags, err)
+
+
 def test_a_sub_table_typo_points_at_its_line(tmp_path, capsys):
     text = edit(BASE, "[follower.controller]", "[folower.controller]")
     path = tmp_path / "bad.toml"

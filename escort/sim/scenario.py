@@ -176,19 +176,22 @@ def _message(error: Mapping[str, Any]) -> str:
 class ScenarioFile:
     """The source of a scenario: path, text and parsed data, for error messages."""
 
-    def __init__(self, path: Path, text: str, data: dict) -> None:
+    def __init__(self, path: Path, text: str, data: dict, *, lines: str | None = None) -> None:
         self.path = path
         self.text = text
         self.data = data
+        #: the text whose lines messages cite: the file's own, also when ``text`` carries
+        #: command-line overrides (:meth:`Scenario.with_overrides` adds a header line)
+        self.lines = text if lines is None else lines
 
     def error(self, path: Sequence[str | int], message: str) -> ScenarioError:
-        line = locate(self.text, path) if path else None
+        line = locate(self.lines, path) if path else None
         where = f"{self.path}" + (f", line {line}" if line else "")
         return ScenarioError(f"{where}: {_dotted(path)}: {message}")
 
     def where(self, path: Sequence[str | int]) -> str:
         """``"(line N) "`` of a field, or nothing when it has no line."""
-        line = locate(self.text, path) if path else None
+        line = locate(self.lines, path) if path else None
         return f"(line {line}) " if line else ""
 
 
@@ -219,7 +222,7 @@ def _problem(source: ScenarioFile, error: Mapping[str, Any]) -> tuple[list[str |
     return loc, _message(error)
 
 
-def _read(path: Path, text: str | None = None) -> ScenarioFile:
+def _read(path: Path, text: str | None = None, lines: str | None = None) -> ScenarioFile:
     if text is None:
         try:
             raw = path.read_bytes()
@@ -232,7 +235,7 @@ def _read(path: Path, text: str | None = None) -> ScenarioFile:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: TOML syntax error: {exc}") from exc
-    return ScenarioFile(path, text, data)
+    return ScenarioFile(path, text, data, lines=lines)
 
 
 # ---- the scenario object ------------------------------------------------------------------
@@ -271,7 +274,7 @@ class Scenario:
         if changed:
             header = f"# escort: run with command-line overrides: {'; '.join(changed)}\n"
             text = header + text
-        return load_scenario(self.path, text=text)
+        return _validate(_read(self.path, text, lines=self.source.lines))
 
     def fail(self, path: Sequence[str | int], message: str) -> ScenarioError:
         return self.source.error(path, message)
@@ -299,7 +302,10 @@ def load_scenario(path: str | Path, *, text: str | None = None) -> Scenario:
     (``load_scenario("7.2-room-distance")``; ``escort list`` shows them), or ``text`` as if
     it were that file."""
     path = Path(path) if text is not None else find_scenario(path)
-    source = _read(path, text)
+    return _validate(_read(path, text))
+
+
+def _validate(source: ScenarioFile) -> Scenario:
     try:
         spec = schema.ScenarioSpec.model_validate(source.data)
     except ValidationError as exc:
