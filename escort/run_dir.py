@@ -9,14 +9,16 @@ truncated one. Files get the usual permissions, 0666 less the process umask (not
 **The contract** (docs/log-format.md), kept by :class:`RunDirectory`:
 
 - escort writes a run only into a directory that does not exist, is empty, or holds a run
-  escort wrote itself (marked by the :data:`MARKER` file ``.escort-run``). Anything else
-  -- a directory of the user's files, a file, the current directory -- is refused before
+  escort wrote itself (marked by the :data:`MARKER` file ``.escort-run``, which lists the
+  entries the run wrote) and nothing else (:func:`foreign_entries`). Anything else -- a
+  directory of the user's files, a run directory with files added, a file, the current
+  directory -- is refused before
   anything is simulated, unless ``force=True`` (``--force``) replaces a directory;
 - the directory's parent is checked writable before the first step;
 - a run is written into a staging directory beside it and swapped in only when complete,
   so a run that crashes leaves the previous one untouched; a run that stopped early
   (Ctrl-C, divergence) never replaces a previous *complete* run: it is written beside it,
-  as ``<name>.incomplete``;
+  as ``<name>.incomplete`` (a file or foreign files there keep it as ``<name>.new-*``);
 - one run at a time per directory: a second concurrent run into it is refused at once (an
   exclusive lock on ``.<name>.lock`` beside it, released when the run ends or its process
   dies).
@@ -129,11 +131,35 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 RUN_FILES = ("log.npz", "summary.json", "scene.json", "scenario.toml")
 
 
+#: What ``escort report`` adds to a run directory written without one.
+REPORT_ENTRIES = ("report.html", "figures")
+
+
 def is_run_directory(path: Path) -> bool:
     """Whether ``path`` is a directory escort wrote a run into (it holds the marker, or
     every file of a run)."""
     path = Path(path)
     return (path / MARKER).is_file() or all((path / name).is_file() for name in RUN_FILES)
+
+
+def foreign_entries(path: Path) -> list[str]:
+    """The entries of run directory ``path`` that escort did not write: those neither listed
+    in its marker (``files``) nor a report, nor escort's temporary files. A marker without
+    the list (an escort from before it) vouches for everything."""
+    try:
+        listed = json.loads((Path(path) / MARKER).read_text()).get("files")
+    except (OSError, ValueError, AttributeError):
+        listed = None
+    if not isinstance(listed, list):
+        return []
+    own = {MARKER, *map(str, listed), *REPORT_ENTRIES}
+    return sorted(
+        name
+        for name in os.listdir(path)
+        if name not in own
+        and not (name.startswith(".") and name.endswith(".tmp"))
+        and not name.startswith(".figures-")
+    )
 
 
 def _is_complete(path: Path) -> bool:
@@ -177,9 +203,10 @@ class RunDirectory:
         if path.is_symlink() or (path.exists() and not path.is_dir()):
             raise RunDirError(f"{path}: exists and is not a directory; give a directory")
         if path.is_dir() and not self.force and not self._replaceable():
+            foreign = ", ".join(foreign_entries(path)[:3]) if is_run_directory(path) else ""
             raise RunDirError(
-                f"{path}: holds files escort did not write; give a new or empty directory, "
-                "or --force to replace it"
+                f"{path}: holds files escort did not write{f' ({foreign})' if foreign else ''}; "
+                "give a new or empty directory, or --force to replace it"
             )
         self._check_writable()
 
@@ -188,7 +215,7 @@ class RunDirectory:
             empty = not any(self.path.iterdir())
         except OSError as exc:
             raise RunDirError(f"{self.path}: cannot read it: {_os_reason(exc)}") from exc
-        return empty or is_run_directory(self.path)
+        return empty or (is_run_directory(self.path) and not foreign_entries(self.path))
 
     def _check_writable(self) -> None:
         parent = self.path.parent
@@ -241,15 +268,18 @@ class RunDirectory:
 
     def _refuse_if_taken(self, target: Path, staging: Path) -> None:
         """Files appeared in ``target`` during the run: keep the new run beside it."""
-        if self.force or not target.is_dir():
+        if not (target.exists() or target.is_symlink()):
             return
-        if not any(target.iterdir()) or is_run_directory(target):
-            return
+        if target.is_dir() and not target.is_symlink():
+            if self.force or not any(target.iterdir()):
+                return
+            if is_run_directory(target) and not foreign_entries(target):
+                return
         kept = Path(tempfile.mkdtemp(prefix=f"{target.name}.new-", dir=target.parent))
         kept.rmdir()
         staging.rename(kept)
         raise RunDirError(
-            f"{target}: files escort did not write appeared in it during the run; "
+            f"{target}: holds files escort did not write (or is not a directory); "
             f"the run is in {kept}"
         )
 
@@ -267,7 +297,10 @@ class RunDirectory:
             raise RunDirError(f"{target}: cannot write it: {_os_reason(exc)}") from exc
         try:
             fill(staging)
-            save_json(staging / MARKER, {**(marker or {}), "complete": bool(complete)})
+            files = sorted(os.listdir(staging))
+            save_json(
+                staging / MARKER, {**(marker or {}), "complete": bool(complete), "files": files}
+            )
             self._refuse_if_taken(target, staging)
             self._swap(staging, target)
         except OSError as exc:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from escort.cli import main
+from escort.errors import RunDirError
 from escort.run_dir import RunDirectory
 from escort.sim.scenario import find_scenario
 
@@ -317,6 +318,34 @@ def test_run_directories_escort_did_not_write_are_refused(tmp_path, capsys, earl
         os.chdir(cwd)
     assert files_of(mine) == {"thesis.tex": hashlib.sha256(b"precious").hexdigest()}
     assert files_of(earlier[0]) == earlier[1]
+
+
+def test_files_added_to_a_run_directory_are_not_replaced(tmp_path, capsys):
+    path = tmp_path / "run"
+    argv = ["run", "7.1-no-obstacles", "--duration", "0.05", "--quiet", "--no-report"]
+    assert main([*argv, "--out", str(path)]) == 0
+    (path / "report.html").write_text("<html>")  # what escort report adds is escort's own
+    (path / "figures").mkdir()
+    (path / "figures" / "tracking.png").write_bytes(b"png")
+    assert main([*argv, "--out", str(path)]) == 0
+    (path / "notes.md").write_text("my analysis")
+    before = files_of(path)
+    exits_2_with(capsys, [*argv, "--out", str(path)], str(path), "(notes.md)", "--force")
+    assert files_of(path) == before
+
+
+def test_a_stopped_run_beside_a_complete_one_never_replaces_a_file(tmp_path, capsys):
+    path = tmp_path / "run"
+    argv = ["run", "7.1-no-obstacles", "--duration", "0.05", "--quiet", "--no-report"]
+    assert main([*argv, "--out", str(path)]) == 0
+    (tmp_path / "run.incomplete").write_text("mine")
+    directory = RunDirectory(path)
+    with pytest.raises(
+        RunDirError, match=r"run\.incomplete: .*the run is in .*run\.incomplete\.new-"
+    ):
+        directory.write(lambda d: (d / "log.npz").write_text("partial"), complete=False)
+    assert (tmp_path / "run.incomplete").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 
 def test_a_second_run_into_a_directory_in_use_is_refused_at_once(capsys, earlier):
