@@ -72,6 +72,10 @@ class _Metric:
     group: str = "Run"
 
 
+#: Pairs of a body fixed to the base and a static obstacle: a constant, kept apart from the
+#: headline clearance of the pairs that can come closer (summary ``static_min_clearance_m``).
+_STATIC_LABEL = "static clearance (base-fixed bodies, static obstacles)"
+
 _METRICS = (
     _Metric("duration_s", "simulated time", "s"),
     _Metric("steps", "control steps", "-"),
@@ -89,6 +93,7 @@ _METRICS = (
     ),
     _Metric("final_projected_position_error_m", "final projected error", "mm", 1e3, "Tracking"),
     _Metric("min_clearance_m", "minimum clearance (exact)", "mm", 1e3, "Obstacle avoidance"),
+    _Metric("static_min_clearance_m", _STATIC_LABEL, "mm", 1e3, "Obstacle avoidance"),
     _Metric("collision_steps", "steps in contact (clearance <= 0)", "-", 1.0, "Obstacle avoidance"),
     _Metric("estimator_error_m", "estimator error", "mm", 1e3, "Obstacle avoidance"),
     _Metric("max_repulsive_force", "max repulsion |W_p|", "m/s²", 1.0, "Obstacle avoidance"),
@@ -100,6 +105,8 @@ _METRICS = (
 
 
 def _fmt(value: object, scale: float = 1.0) -> str:
+    if value is None:
+        return "-"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, int) and scale == 1.0:
@@ -348,6 +355,12 @@ def _page(
         if "min_clearance" in meta["arrays"]
         else ""
     )
+    static = run.summary.get("static_min_clearance_m")
+    if hud_clear and isinstance(static, (int, float)):
+        hud_clear += (
+            f'<div title="{_STATIC_LABEL}"><span>static clearance</span>'
+            f'<span id="hud-static-clearance">{static * 1e3:.0f} mm</span></div>'
+        )
     rate = meta.get("rate_hz", 0.0)
     meta_json = _script_safe(json.dumps(meta, separators=(",", ":")))
     frames_b64 = base64.b64encode(blob).decode("ascii")

@@ -145,6 +145,23 @@ def test_replay_is_decimated_to_the_display_rate(run3d):
     assert len(blob) < 60_000
 
 
+def test_the_static_clearance_has_its_own_line_in_the_summary_and_the_hud(run3d, tmp_path):
+    """Base-fixed bodies against static obstacles (a constant) apart from the headline."""
+    copy = tmp_path / "run"
+    shutil.copytree(run3d, copy)
+    summary = json.loads((copy / "summary.json").read_text())
+    summary.update(min_clearance_m=0.14, static_min_clearance_m=0.03)
+    (copy / "summary.json").write_text(json.dumps(summary))
+    text = write_report(copy, figures=False).read_text()
+    assert re.search(r'data-key="static_min_clearance_m">30</td>\s*<td class="unit">mm<', text)
+    assert '<span id="hud-static-clearance">30 mm</span>' in text
+    summary.update(static_min_clearance_m=None)  # no static pair: no line, no "None"
+    (copy / "summary.json").write_text(json.dumps(summary))
+    text = write_report(copy, figures=False).read_text()
+    assert "hud-static-clearance" not in text
+    assert ">None<" not in text
+
+
 def test_write_report_without_figures_reuses_them(run3d, reports, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(run3d, copy)
