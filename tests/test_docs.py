@@ -85,3 +85,21 @@ def test_every_scenario_field_is_documented():
 
     missing = [name for name in schema.field_names() if not documented(name)]
     assert not missing, f"scenario fields not in docs/scenarios.md: {missing}"
+
+
+def test_docstrings_and_docs_cite_only_files_of_the_repository():
+    """Every ``*.md`` file a module, a test or a page names (a path, ``docs/robots.md``, or a
+    capitalized name, ``README.md``) is in the repository."""
+    root = DOCS.parent
+    texts = [*root.glob("escort/**/*.py"), *root.glob("tests/**/*.py"), *DOCS.glob("*.md")]
+    texts.append(root / "README.md")
+    missing = set()
+    for path in texts:
+        for cited in re.findall(
+            r"[A-Za-z0-9_.-]*/[A-Za-z0-9_./-]*\.md\b|\b[A-Z][A-Z_]*\.md\b", path.read_text()
+        ):
+            name = cited.removeprefix("./").removeprefix("../")
+            found = (root / name).is_file() or (path.parent / cited).is_file()
+            if not found and not (DOCS / name).is_file():
+                missing.add(f"{path.relative_to(root)}: {cited}")
+    assert not missing, sorted(missing)

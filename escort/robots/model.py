@@ -3,7 +3,8 @@
 :class:`Robot` wraps a :class:`pinocchio.Model` and answers one-off queries (``fk``,
 ``jacobian``, ``mass_matrix``...). The control loop instead evaluates a state once with
 :meth:`Robot.kinematics`, which returns a :class:`Kinematics` snapshot holding everything
-downstream needs (DESIGN.md section 2): nothing after it recomputes forward kinematics.
+downstream needs (docs/architecture.md, "One control step"): nothing after it recomputes
+forward kinematics.
 
 Checked and unchecked entry points: every public method taking joint vectors or poses
 checks them (shape, finite, proper rotations; :mod:`escort.robots.checks`) and raises
@@ -11,7 +12,7 @@ checks them (shape, finite, proper rotations; :mod:`escort.robots.checks`) and r
 :meth:`Robot.evaluate`, the per-step snapshot of the control loop, which trusts its
 input (the integrator's own arrays); :meth:`Robot.kinematics` is its checked twin.
 
-Conventions (DESIGN.md section 4): SI units; poses are 4x4 homogeneous matrices in the world
+Conventions (docs/architecture.md): SI units; poses are 4x4 homogeneous matrices in the world
 frame; Jacobians are geometric, rows ``[v; omega]`` in world axes at the frame origin
 (pinocchio's ``LOCAL_WORLD_ALIGNED``), eq. (3.30)-(3.34).
 """
@@ -490,7 +491,7 @@ class Robot:
 
 @dataclass(eq=False, slots=True)
 class Kinematics:
-    """One evaluated state of a robot (DESIGN.md section 2): read it, never recompute it.
+    """One evaluated state of a robot (docs/architecture.md): read it, never recompute it.
 
     All vectors are in world axes. Fields:
 

@@ -1,4 +1,4 @@
-"""Every shipped scenario (DESIGN.md habit 9): it loads, runs a short horizon
+"""Every shipped scenario: it loads, runs a short horizon
 deterministically, produces finite numbers and a documented summary."""
 
 from __future__ import annotations
