@@ -38,6 +38,7 @@ import pinocchio as pin
 from escort.errors import ShapeError
 
 __all__ = [
+    "ROTATION_TOLERANCE",
     "MovingFrame",
     "as_point",
     "as_rotation",
@@ -71,6 +72,9 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b0, b1, b2 = b.tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
+
+#: Largest entry of |R R^T - I| accepted for a rotation matrix given by a user.
+ROTATION_TOLERANCE = 1e-6
 
 _LEVI_CIVITA = np.zeros((3, 3, 3))
 _LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
@@ -288,8 +292,12 @@ def as_rotation(value: object, name: str = "rotation") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ShapeError(f"{name} must be finite, got {value!r}")
     if arr.shape == (3, 3):
-        if not np.allclose(arr @ arr.T, np.eye(3), atol=1e-6) or np.linalg.det(arr) < 0.0:
-            raise ShapeError(f"{name} is not a rotation matrix (orthonormal, det +1): {value!r}")
+        off = float(np.abs(arr @ arr.T - np.eye(3)).max())
+        if off > ROTATION_TOLERANCE or np.linalg.det(arr) < 0.0:
+            raise ShapeError(
+                f"{name} is not a rotation matrix (R R^T = I within {ROTATION_TOLERANCE:g}, "
+                f"det +1): {arr.tolist()}"
+            )
         # Re-orthonormalize so that rounding in a file does not accumulate.
         u, _, vt = np.linalg.svd(arr)
         return u @ vt

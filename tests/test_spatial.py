@@ -8,6 +8,7 @@ import pinocchio as pin
 import pytest
 
 from escort.errors import ShapeError
+from escort.geometry import Box
 from escort.spatial import (
     MovingFrame,
     as_point,
@@ -135,3 +136,12 @@ def test_as_rotation_formats_and_errors():
     with pytest.raises(ShapeError, match="center"):
         as_point([1, 2, 3, 4], "center")
     assert pose_matrix(np.eye(3), [1, 2, 3])[:3, 3] == pytest.approx([1, 2, 3])
+
+
+@pytest.mark.parametrize("scale", [2.0, 1.0 + 5e-6])  # 5e-6: inside allclose's relative slack
+def test_a_scaled_rotation_is_refused_in_one_line_naming_the_tolerance(scale):
+    with pytest.raises(ShapeError) as info:
+        Box(rotation=scale * np.eye(3))
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert "rotation is not a rotation matrix (R R^T = I within 1e-06, det +1)" in message

@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from escort import spatial
 from escort.errors import ShapeError
 
 __all__ = [
@@ -33,9 +34,9 @@ __all__ = [
     "as_time",
 ]
 
-#: Largest entry of |R R^T - I| accepted for a rotation matrix (the absolute tolerance of
+#: Largest entry of |R R^T - I| accepted for a rotation matrix (that of
 #: :func:`escort.spatial.as_rotation`).
-ROTATION_TOLERANCE = 1e-6
+ROTATION_TOLERANCE = spatial.ROTATION_TOLERANCE
 
 _POINT_SHAPES = {(2, 3): "(..., 3) or (..., 2)", (3,): "(..., 3)", (2,): "(..., 2)"}
 
