@@ -224,8 +224,11 @@ class RunDirectory:
             probe = tempfile.mkdtemp(prefix=f".{self.path.name}.probe-", dir=parent)
             os.rmdir(probe)
         except OSError as exc:
+            # EEXIST, ENOTDIR: a file stands where a folder of the path should be
+            not_dir = exc.errno in (errno.EEXIST, errno.ENOTDIR)
+            reason = "a file stands in the path, not a directory" if not_dir else _os_reason(exc)
             raise RunDirError(
-                f"{self.path}: cannot write a run directory in {parent}: {_os_reason(exc)}"
+                f"{self.path}: cannot write a run directory in {parent}: {reason}"
             ) from exc
 
     @contextlib.contextmanager

@@ -308,7 +308,8 @@ def test_run_directories_escort_did_not_write_are_refused(tmp_path, capsys, earl
     a_file.write_text("notes")
     exits_2_with(capsys, [*argv, "--out", str(a_file)], "not a directory")
     assert a_file.read_text() == "notes"
-    exits_2_with(capsys, [*argv, "--out", str(a_file / "run")], "cannot write")
+    exits_2_with(capsys, [*argv, "--out", str(a_file / "run")], "cannot write", "not a directory")
+    exits_2_with(capsys, [*argv, "--out", str(a_file / "a" / "run")], "not a directory")
     exits_2_with(capsys, [*argv, "--out", "/proc/escort-run"], "cannot write")
     cwd = os.getcwd()
     try:
