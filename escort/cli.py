@@ -173,7 +173,10 @@ def cmd_report(args: argparse.Namespace, console: Console) -> int:
 
     run_dir = _run_dir(args.run_dir)
     with _status(console, False, "writing the report"):
-        report = write_report(run_dir)
+        try:
+            report = write_report(run_dir)
+        except OSError as exc:  # not the temporary name the error was raised on
+            raise EscortError(f"{run_dir}: cannot write its report: {exc.strerror or exc}") from exc
     console.print(f"report: {report_url(report)}", highlight=False, soft_wrap=True)
     return 0
 

@@ -373,3 +373,16 @@ def test_a_damaged_run_directory_is_reported_in_one_line(damage, expected, tmp_p
     assert main([*argv, "--no-report"]) == 0
     damage(path)
     exits_2_with(capsys, ["report", str(path)], expected)
+
+
+def test_a_run_directory_the_report_cannot_be_written_into_is_named(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "run"
+    argv = ["run", "7.1-no-obstacles", "--duration", "0.05", "--out", str(path), "--quiet"]
+    assert main([*argv, "--no-report"]) == 0
+
+    def refused(prefix="", dir=None, **_):  # what a read-only run directory does
+        raise PermissionError(13, "Permission denied", f"{dir}/{prefix}x1y2z3")
+
+    monkeypatch.setattr("escort.viz.report.tempfile.mkdtemp", refused)
+    err = exits_2_with(capsys, ["report", str(path)], "cannot write its report")
+    assert err == f"escort: {path}: cannot write its report: Permission denied\n"
