@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from escort.cli import main
+from escort.errors import RunDirError
 from escort.run_dir import RunDirectory
 from escort.sim.scenario import find_scenario
 
@@ -234,6 +235,30 @@ def test_a_bad_scenario_file(case, text, expected, tmp_path, capsys, earlier):
     assert not [p for p in run_dir.parent.iterdir() if p.name != run_dir.name]  # no staging
 
 
+@pytest.mark.parametrize(
+    ("case", "needle", "expected"),
+    [
+        ("torque limits of the wrong length", "torque_limits = [", "follower.torque_limits"),
+        (
+            "a ball through the follower at the start",
+            'initial = { branch = "right/up/noflip", off',
+            "start in contact",
+        ),
+    ],
+    ids=["built", "pre-flight"],
+)
+def test_overridden_runs_cite_the_line_of_the_file(case, needle, expected, tmp_path, capsys):
+    """--duration and --seed rewrite the scenario's text (a header line, a seed line added
+    where the file has none): the messages still cite the lines of the file the user has."""
+    text = edit(dict((c, t) for c, t, _ in SCENARIOS)[case], "seed = 0\n", "")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    line = next(n for n, t in enumerate(text.splitlines(), 1) if t.startswith(needle))
+    for flags in ([], ["--duration", "0.05"], ["--duration", "0.05", "--seed", "3"]):
+        err = exits_2_with(capsys, ["run", str(path), "--quiet", *flags], expected)
+        assert err.startswith(f"escort: {path}, line {line}: "), (flags, err)
+
+
 def test_a_sub_table_typo_points_at_its_line(tmp_path, capsys):
     text = edit(BASE, "[follower.controller]", "[folower.controller]")
     path = tmp_path / "bad.toml"
@@ -283,7 +308,8 @@ def test_run_directories_escort_did_not_write_are_refused(tmp_path, capsys, earl
     a_file.write_text("notes")
     exits_2_with(capsys, [*argv, "--out", str(a_file)], "not a directory")
     assert a_file.read_text() == "notes"
-    exits_2_with(capsys, [*argv, "--out", str(a_file / "run")], "cannot write")
+    exits_2_with(capsys, [*argv, "--out", str(a_file / "run")], "cannot write", "not a directory")
+    exits_2_with(capsys, [*argv, "--out", str(a_file / "a" / "run")], "not a directory")
     exits_2_with(capsys, [*argv, "--out", "/proc/escort-run"], "cannot write")
     cwd = os.getcwd()
     try:
@@ -293,6 +319,34 @@ def test_run_directories_escort_did_not_write_are_refused(tmp_path, capsys, earl
         os.chdir(cwd)
     assert files_of(mine) == {"thesis.tex": hashlib.sha256(b"precious").hexdigest()}
     assert files_of(earlier[0]) == earlier[1]
+
+
+def test_files_added_to_a_run_directory_are_not_replaced(tmp_path, capsys):
+    path = tmp_path / "run"
+    argv = ["run", "7.1-no-obstacles", "--duration", "0.05", "--quiet", "--no-report"]
+    assert main([*argv, "--out", str(path)]) == 0
+    (path / "report.html").write_text("<html>")  # what escort report adds is escort's own
+    (path / "figures").mkdir()
+    (path / "figures" / "tracking.png").write_bytes(b"png")
+    assert main([*argv, "--out", str(path)]) == 0
+    (path / "notes.md").write_text("my analysis")
+    before = files_of(path)
+    exits_2_with(capsys, [*argv, "--out", str(path)], str(path), "(notes.md)", "--force")
+    assert files_of(path) == before
+
+
+def test_a_stopped_run_beside_a_complete_one_never_replaces_a_file(tmp_path, capsys):
+    path = tmp_path / "run"
+    argv = ["run", "7.1-no-obstacles", "--duration", "0.05", "--quiet", "--no-report"]
+    assert main([*argv, "--out", str(path)]) == 0
+    (tmp_path / "run.incomplete").write_text("mine")
+    directory = RunDirectory(path)
+    with pytest.raises(
+        RunDirError, match=r"run\.incomplete: .*the run is in .*run\.incomplete\.new-"
+    ):
+        directory.write(lambda d: (d / "log.npz").write_text("partial"), complete=False)
+    assert (tmp_path / "run.incomplete").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 
 def test_a_second_run_into_a_directory_in_use_is_refused_at_once(capsys, earlier):
@@ -319,3 +373,16 @@ def test_a_damaged_run_directory_is_reported_in_one_line(damage, expected, tmp_p
     assert main([*argv, "--no-report"]) == 0
     damage(path)
     exits_2_with(capsys, ["report", str(path)], expected)
+
+
+def test_a_run_directory_the_report_cannot_be_written_into_is_named(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "run"
+    argv = ["run", "7.1-no-obstacles", "--duration", "0.05", "--out", str(path), "--quiet"]
+    assert main([*argv, "--no-report"]) == 0
+
+    def refused(prefix="", dir=None, **_):  # what a read-only run directory does
+        raise PermissionError(13, "Permission denied", f"{dir}/{prefix}x1y2z3")
+
+    monkeypatch.setattr("escort.viz.report.tempfile.mkdtemp", refused)
+    err = exits_2_with(capsys, ["report", str(path)], "cannot write its report")
+    assert err == f"escort: {path}: cannot write its report: Permission denied\n"
