@@ -492,10 +492,21 @@ class Parts:
     avoidance: AvoidanceParts | None = None
 
 
+#: Most control steps of one run: 2.8 h at 1 kHz. The leader's plan is sampled at every step
+#: and the log kept in memory, so a longer run would fail on memory after a long wait.
+MAX_STEPS = 10_000_000
+
+
 def build(scenario: Scenario) -> Parts:
     """Every object of a run of ``scenario``."""
     spec = scenario.spec
     dt, duration = spec.scenario.dt, spec.scenario.duration
+    if not duration / dt <= MAX_STEPS:
+        raise scenario.fail(
+            ["scenario", "duration"],
+            f"{duration:g} s at dt = {dt:g} s is more than {MAX_STEPS:,} control steps "
+            "(the leader's plan and the log are held in memory); split the run",
+        )
     n_steps = round(duration / dt)
     if dt > duration:
         raise scenario.fail(["scenario", "dt"], f"the control step ({dt} s) is longer than the run")

@@ -50,12 +50,6 @@ def test_a_mutated_scenario_raises_only_scenario_errors(text, tmp_path_factory):
         Simulation(load_scenario(path, text=text))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=(OverflowError, MemoryError),
-    reason="gap: sim/build.py takes round(duration / dt) steps unchecked (OverflowError for "
-    "1e308 s; control/leader.py then allocates them all: MemoryError for 1e12 s)",
-)
 @pytest.mark.parametrize("duration", ["1e308", "1e12"])
 def test_a_duration_beyond_any_memory_is_a_scenario_error(duration, tmp_path):
     text = SHIPPED["7.1-no-obstacles"].replace("duration = 20.0", f"duration = {duration}", 1)
