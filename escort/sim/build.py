@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from escort.control.avoidance import Avoidance
+from escort.control.barriers import CollisionBarriers
+from escort.control.cbf_qp import BarrierSettings, CbfQpController
 from escort.control.follower import FollowerController, TaskSpaceController
 from escort.control.joint_space import JointSpaceController
 from escort.control.leader import Leader
@@ -259,6 +261,16 @@ def ignored_pairs(scenario: Scenario, follower: Robot) -> dict[int, list[int]]:
     return out
 
 
+def sensing_range(av: schema.AvoidanceSpec) -> float:
+    """``[avoidance] sensing_range``, by default rho0; the velocity damper's default reaches
+    at least its influence distance d_i (NEO's pairs all enter its QP)."""
+    if av.sensing_range is not None:
+        return av.sensing_range
+    if av.method == "cbf_qp" and av.constraint == "velocity_damper":
+        return max(av.rho0, av.damper_influence)
+    return av.rho0
+
+
 def build_world(
     scenario: Scenario,
     follower: Robot,
@@ -276,7 +288,7 @@ def build_world(
         world = World(
             bodies,
             obstacles,
-            sensing_range=av.rho0 if av.sensing_range is None else av.sensing_range,
+            sensing_range=sensing_range(av),
             leader=leader if av.leader_links else None,
             self_collision=av.self_collision,
             backend=av.backend,
@@ -343,6 +355,55 @@ def build_avoidance(scenario: Scenario, follower: Robot, av: schema.AvoidanceSpe
     )
 
 
+def build_barrier_qp(
+    scenario: Scenario,
+    follower: Robot,
+    plant: Plant,
+    world: World,
+    leader: Robot | None,
+    av: schema.AvoidanceSpec,
+) -> CbfQpController:
+    """The barrier QP of ``[avoidance] method = "cbf_qp"`` (escort.control.cbf_qp) around the
+    task-space law of ``[follower.controller]``."""
+    spec = scenario.spec.follower.controller
+    if not isinstance(spec, schema.TaskSpaceSpec):
+        raise scenario.fail(
+            ["avoidance", "method"], "cbf_qp tracks the task-space law: needs kind = task_space"
+        )
+    task = build_controller(scenario, follower, [])
+    assert isinstance(task, TaskSpaceController)
+    try:
+        settings = BarrierSettings(
+            constraint=av.constraint,
+            rates=(av.barrier_rates[0], av.barrier_rates[1]),
+            damper_influence=av.damper_influence,
+            damper_stop=av.damper_stop,
+            damper_gain=av.damper_gain,
+            slack_weight=av.slack_weight,
+            limit_slack_weight=av.limit_slack_weight,
+            solver=av.qp_solver,
+        )
+    except ControlError as exc:
+        raise scenario.fail(["avoidance", "method"], str(exc)) from exc
+    barriers = CollisionBarriers(
+        follower,
+        world.bodies.radii,
+        whole_robot=world.bodies.whole_robot,
+        obstacles=world.environment,
+        n_columns=world.n_columns,
+        leader=leader if world.Kl else None,
+        safety_distance=av.safety_distance,
+    )
+    return CbfQpController(
+        task,
+        follower,
+        torque_limits=plant.torque_limits,
+        dt=scenario.spec.scenario.dt,
+        barriers=barriers,
+        settings=settings,
+    )
+
+
 def reference_projection(obstacles: list[Obstacle], margin: float):
     """x_d, t -> x_d moved out of every obstacle to ``margin`` [m] along its normal (5.23)."""
     if not obstacles:
@@ -404,12 +465,15 @@ class LeaderParts:
 @dataclass
 class AvoidanceParts:
     """Obstacle avoidance in a run: the ``[avoidance]`` ``spec``, the ``world`` the
-    follower's controller senses, the avoidance ``law`` and the exact ``judge``."""
+    follower's controller senses, the avoidance ``law`` (the fields; None with
+    ``method = "cbf_qp"``), the exact ``judge``, and the barrier QP ``filter`` that is the
+    avoidance and the follower law in one (``method = "cbf_qp"``; None with the fields)."""
 
     spec: schema.AvoidanceSpec
     world: World
-    law: Avoidance
+    law: Avoidance | None
     judge: ClearanceJudge
+    filter: CbfQpController | None = None
 
 
 @dataclass
@@ -456,21 +520,27 @@ def build(scenario: Scenario) -> Parts:
     q0 = initial_configuration(scenario, "follower", follower, first_pose)
     obstacles: list[Obstacle] = []
     avoidance = None
+    plant = build_plant(scenario, "follower", follower)
+    controller = None
     if spec.obstacles or spec.avoidance is not None:
         av = spec.avoidance or schema.AvoidanceSpec()
         obstacles = build_obstacles(scenario)
-        world, judge = build_world(
-            scenario, follower, q0, obstacles, None if leader is None else leader.robot
-        )
-        avoidance = AvoidanceParts(av, world, build_avoidance(scenario, follower, av), judge)
+        leader_robot = None if leader is None else leader.robot
+        world, judge = build_world(scenario, follower, q0, obstacles, leader_robot)
+        if av.method == "cbf_qp":
+            qp = build_barrier_qp(scenario, follower, plant, world, leader_robot, av)
+            avoidance = AvoidanceParts(av, world, None, judge, filter=qp)
+            controller = qp
+        else:
+            avoidance = AvoidanceParts(av, world, build_avoidance(scenario, follower, av), judge)
     return Parts(
         scenario=scenario,
         dt=dt,
         n_steps=n_steps,
         follower=follower,
-        follower_plant=build_plant(scenario, "follower", follower),
+        follower_plant=plant,
         q0_follower=q0,
-        controller=build_controller(scenario, follower, obstacles),
+        controller=controller or build_controller(scenario, follower, obstacles),
         leader=leader,
         reference=reference,
         avoidance=avoidance,

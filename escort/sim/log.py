@@ -54,6 +54,7 @@ class Layout(NamedTuple):
     leader: bool = False
     world: bool = False
     tool: bool = False
+    barrier: bool = False
 
     @classmethod
     def of(cls, sim) -> Layout:
@@ -72,6 +73,7 @@ class Layout(NamedTuple):
                 Pm=world.n_columns,
                 Pj=sim.avoidance.judge.n_columns,
                 tool=sim.avoidance.judge.tool_row,
+                barrier=sim.avoidance.filter is not None,
             )
         return out
 
@@ -105,10 +107,11 @@ def _measured_distance(s: Sample) -> np.ndarray:
 @dataclass(frozen=True)
 class Field:
     """One log key. ``shape(layout)`` per sample; ``get(sample)`` its values (flattened into
-    the row); ``group``: ``"run"`` (always), ``"leader"`` or ``"world"`` (obstacles or
-    ``[avoidance]``); ``unit`` and ``meaning`` as docs/log-format.md shows them. A
-    ``_rotation`` key is recorded as matrices and logged as ``_quaternion`` (T, 4);
-    ``task_jacobian`` is logged as ``det_j`` and ``cond_j``; ``boolean`` keys as bools."""
+    the row); ``group``: ``"run"`` (always), ``"leader"``, ``"world"`` (obstacles or
+    ``[avoidance]``), ``"tool"`` or ``"barrier"`` (``method = "cbf_qp"``); ``unit`` and
+    ``meaning`` as docs/log-format.md shows them. A ``_rotation`` key is recorded as
+    matrices and logged as ``_quaternion`` (T, 4); ``task_jacobian`` is logged as ``det_j``
+    and ``cond_j``; ``boolean`` keys as bools."""
 
     key: str
     shape: Callable[[Layout], tuple[int, ...]]
@@ -347,6 +350,55 @@ FIELDS: tuple[Field, ...] = (
         "world",
     ),
     _f(
+        "barrier_count",
+        lambda L: (),
+        lambda s: (float(s.step.barrier.barriers),),
+        "-",
+        "collision barriers in the barrier QP (pairs within the sensing range)",
+        "barrier",
+    ),
+    _f(
+        "barrier_active",
+        lambda L: (),
+        lambda s: (float(s.step.barrier.active),),
+        "-",
+        "constraints active at the QP's solution (positive multiplier)",
+        "barrier",
+    ),
+    _f(
+        "barrier_min_h",
+        lambda L: (),
+        lambda s: (s.step.barrier.min_h,),
+        "m",
+        "smallest barrier value h = d - d_safe (NaN without barriers)",
+        "barrier",
+    ),
+    _f(
+        "barrier_slack",
+        lambda L: (),
+        lambda s: (s.step.barrier.slack,),
+        "m/s^2, rad/s^2",
+        "largest slack of the QP's barriers and joint limits (0: every constraint held)",
+        "barrier",
+    ),
+    _f(
+        "qp_status",
+        lambda L: (),
+        lambda s: (float(s.step.barrier.status),),
+        "-",
+        "0: the thesis's ddq met every constraint (no solve), 1: solved, 2: solver failed, "
+        "braking action applied",
+        "barrier",
+    ),
+    _f(
+        "qp_solve_us",
+        lambda L: (),
+        lambda s: (s.step.barrier.solve_us,),
+        "µs",
+        "wall time of the QP solver in that step (0 when it was not called)",
+        "barrier",
+    ),
+    _f(
         "estimated_distance",
         lambda L: (L.Ke, L.Pm),
         _measured_distance,
@@ -376,7 +428,13 @@ FIELDS: tuple[Field, ...] = (
 
 def fields_of(layout: Layout) -> list[Field]:
     """The fields a run of this layout logs, in row order."""
-    present = {"run": True, "leader": layout.leader, "world": layout.world, "tool": layout.tool}
+    present = {
+        "run": True,
+        "leader": layout.leader,
+        "world": layout.world,
+        "tool": layout.tool,
+        "barrier": layout.barrier,
+    }
     groups = {group for group, on in present.items() if on}
     measured = {"estimated_distance", "closest_robot_point", "closest_obstacle_point"}
     return [f for f in FIELDS if f.group in groups and not (f.key in measured and layout.Pm == 0)]
@@ -442,7 +500,8 @@ def _jacobian_measures(J: np.ndarray) -> dict[str, np.ndarray]:
 class LoggedKey(NamedTuple):
     """A key of ``log.npz`` as documented: per-sample ``shape``, ``unit``, ``meaning`` and
     the ``group`` of runs that have it (``run``: every run; ``leader``; ``world``: obstacles
-    or ``[avoidance]``; ``tool``: end-effector-only avoidance)."""
+    or ``[avoidance]``; ``tool``: end-effector-only avoidance; ``barrier``: the barrier QP,
+    ``[avoidance] method = "cbf_qp"``)."""
 
     key: str
     shape: tuple

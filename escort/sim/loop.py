@@ -9,6 +9,10 @@ The walk of a step at t = k dt, each quantity computed once:
       -> world.sense (distances within the sensing range) -> avoidance law (5.33), gamma
       -> follower law (6.20) -> torque (saturated)
 
+(with ``[avoidance] method = "cbf_qp"`` the last two are one: the barrier QP of
+:mod:`escort.control.cbf_qp` takes the contacts and the leader's motion and returns the
+torque)
+
 then :meth:`Simulation.advance` integrates both plants over dt, and
 :meth:`Simulation.judge` measures the exact clearance (outside the timed control
 computation).
@@ -21,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from escort.control.avoidance import AvoidanceOutput
+from escort.control.cbf_qp import FilterOutput
 from escort.control.follower import ControlOutput
 from escort.control.tracking import TrackingError, tracking_error
 from escort.robots.model import Kinematics
@@ -50,7 +55,8 @@ class Step(NamedTuple):
     state; ``error`` its tracking error; ``sensed`` the world's measurement and
     ``avoidance`` the avoidance terms (both None without obstacles); ``control`` the
     follower law's output; ``tau`` the torque applied (after saturation) and ``saturated``
-    (nq,) bool; ``leader`` the leader's part (None without a leader).
+    (nq,) bool; ``leader`` the leader's part (None without a leader); ``barrier`` the
+    barrier QP's account (``method = "cbf_qp"`` only, else None).
     """
 
     t: float
@@ -63,6 +69,7 @@ class Step(NamedTuple):
     tau: np.ndarray
     saturated: np.ndarray
     leader: LeaderStep | None
+    barrier: FilterOutput | None = None
 
 
 class Simulation:
@@ -118,13 +125,23 @@ class Simulation:
             reference = self.reference.at(t)
         kin = self.follower.evaluate(self.q_f, self.dq_f)  # unchecked per-step snapshot
         error = tracking_error(kin, reference)
-        sensed = avoidance = None
-        if self.avoidance is not None:
-            sensed = self.avoidance.world.sense(t, kin, None if leader is None else leader.kin)
-            avoidance = self.avoidance.law.compute(kin, sensed.contacts, error)
-        control = self.controller.command(kin, reference, avoidance, error=error, t=t)
+        sensed = avoidance = barrier = None
+        parts = self.avoidance
+        if parts is not None:
+            sensed = parts.world.sense(t, kin, None if leader is None else leader.kin)
+            if parts.law is not None:
+                avoidance = parts.law.compute(kin, sensed.contacts, error)
+        if parts is not None and parts.filter is not None and sensed is not None:
+            # method = "cbf_qp": one QP is the avoidance and the follower law
+            control, avoidance, barrier = parts.filter.filter(
+                kin, reference, sensed.contacts, error=error, t=t, leader=leader
+            )
+        else:
+            control = self.controller.command(kin, reference, avoidance, error=error, t=t)
         tau, saturated = self.follower_plant.saturate(control.tau)
-        return Step(t, reference, kin, error, sensed, avoidance, control, tau, saturated, leader)
+        return Step(
+            t, reference, kin, error, sensed, avoidance, control, tau, saturated, leader, barrier
+        )
 
     def judge(self, step: Step) -> np.ndarray | None:
         """Exact clearances (Kf [+1], M + Kl) [m] of this step (coal), outside the timed

@@ -275,6 +275,21 @@ class AvoidanceSpec(Strict):
     joint_limit_rho0_deg: PositiveFloat = 10.0
     backend: Literal["estimator", "exact"] = "estimator"
     estimator: dict[str, Any] = Field(default_factory=dict)
+    # the law: the thesis's fields, or the control-barrier-function QP (escort.control.cbf_qp)
+    method: Literal["field", "cbf_qp"] = "field"
+    constraint: Literal["second_order", "velocity_damper"] = "second_order"
+    safety_distance: _NonNegative = Field(
+        default=0.02, description="d_safe of the barriers h = d - d_safe, m"
+    )
+    barrier_rates: Annotated[list[_Positive], Field(min_length=2, max_length=2)] = Field(
+        default=[10.0, 10.0], description="a1, a2 of h'' + (a1 + a2) h' + a1 a2 h >= 0, 1/s"
+    )
+    damper_influence: PositiveFloat = Field(default=0.3, description="NEO's d_i, m")
+    damper_stop: _NonNegative = Field(default=0.05, description="NEO's d_s, m")
+    damper_gain: PositiveFloat = Field(default=1.0, description="NEO's xi, m/s")
+    slack_weight: PositiveFloat = 1e3
+    limit_slack_weight: PositiveFloat = 1e5
+    qp_solver: Literal["daqp", "proxqp", "quadprog"] = "daqp"
 
 
 # ---- the whole file ----------------------------------------------------------------------

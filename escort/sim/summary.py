@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from escort.control.cbf_qp import FALLBACK, SOLVED
 from escort.sensing.contacts import Sensed
 from escort.sensing.world import World
 from escort.sim.loop import Simulation, Step
@@ -45,6 +46,9 @@ class RunStats:
             self.projected_error = np.zeros((n_steps, 3))  # P e [m]
             self.repulsion = np.zeros(n_steps)  # |W| [m/s^2, rad/s^2]
             self.estimator_errors: list[np.ndarray] = []  # |estimated - exact| of active pairs
+        self.qp_status = np.zeros(n_steps, dtype=np.int8)  # the barrier QP's (cbf_qp)
+        self.barrier_slack = np.zeros(n_steps)  # its largest slack
+        self.barrier_qp = False
         self.nan_steps = 0
         self.done = 0  # steps completed
 
@@ -57,6 +61,10 @@ class RunStats:
         self.step_us[k] = us
         self.tau[k] = step.tau
         self.saturated[k] = step.saturated.any()
+        if step.barrier is not None:
+            self.barrier_qp = True
+            self.qp_status[k] = step.barrier.status
+            self.barrier_slack[k] = step.barrier.slack
         avoidance, sensed, world = step.avoidance, step.sensed, sim.world
         if avoidance is None or sensed is None or world is None or clearance is None:
             return
@@ -110,6 +118,7 @@ def summarize(sim: Simulation, stats: RunStats, log: dict, wall: float, stop_rea
             "rms_orientation_error_rad": rms_o,
             "final_orientation_error_rad": final_o,
             "max_torque_nm": float(np.max(np.abs(stats.tau[:n]))) if n else float("nan"),
+            "rms_torque_nm": float(np.sqrt(np.mean(stats.tau[:n] ** 2))) if n else float("nan"),
             "saturated_steps": int(np.count_nonzero(stats.saturated[:n])),
             "min_det_j": float(np.min(det)) if len(det) else None,
             "min_manipulability": float(np.min(manipulability)) if len(manipulability) else None,
@@ -122,7 +131,18 @@ def summarize(sim: Simulation, stats: RunStats, log: dict, wall: float, stop_rea
         }
         | _start_summary(sim)
         | (_avoidance_summary(stats, t) if stats.avoidance else {})
+        | (_barrier_summary(stats, n) if stats.barrier_qp else {})
     )
+
+
+def _barrier_summary(stats: RunStats, n: int) -> dict:
+    """What the barrier QP (``[avoidance] method = "cbf_qp"``) did over the run."""
+    status = stats.qp_status[:n]
+    return {
+        "barrier_slack_steps": int(np.count_nonzero(stats.barrier_slack[:n] > 0.0)),
+        "qp_solved_steps": int(np.count_nonzero(status == SOLVED)),
+        "qp_fallback_steps": int(np.count_nonzero(status == FALLBACK)),
+    }
 
 
 def _start_summary(sim: Simulation) -> dict:
