@@ -33,12 +33,13 @@ Constraints:
   order, and velocity barriers h = v_max -+ dq of first order with rate a1, one box per joint
   lo_j <= ddq_j <= hi_j (the tighter of the two) relaxed by one slack per joint;
 - **torque limits** (the plant's, scenario ``[follower] torque_limits``):
-  -tau_max <= M ddq + C dq + G <= tau_max, hard (they are what the plant can do).
+  -tau_max <= M ddq + C dq + G <= tau_max, hard (they are what the plant can do); the
+  torque is clipped to them, which changes a solution by at most the solver's tolerance.
 
 Slacks cost rho (s + s^2 / 2): an exact penalty, so a slack stays exactly zero unless holding
 its constraint would need a multiplier above rho (the quadratic part keeps the QP strictly
 convex). rho = 1e3 for collision barriers and 1e5 for joint limits (OSCBF's weights). A
-step whose slacks are not all zero is counted (``barrier_slack_steps``).
+step with a slack above the solver's tolerance (1e-6) is counted (``barrier_slack_steps``).
 
 Solver: qpsolvers on DAQP (a dual active-set method for small dense QPs; docs/performance.md
 has the measurement), warm-started from the previous step's solution. With the torque limits
@@ -90,6 +91,9 @@ CONSTRAINTS = ("second_order", "velocity_damper")
 UNCONSTRAINED, SOLVED, FALLBACK = 0, 1, 2
 
 _INF = np.inf
+
+#: Slacks at or below DAQP's primal feasibility tolerance are round-off: reported as zero.
+SLACK_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -265,7 +269,7 @@ class CbfQpController(FollowerController):
                 active = int(np.count_nonzero(duals > 0.0))
         self._previous = ddq if status == SOLVED else None
         tau = kin.M @ ddq + kin.h
-        if status == FALLBACK and len(self.torque_joints):
+        if len(self.torque_joints):  # the braking action's limits; a solution's tolerance
             tau[self.torque_joints] = np.clip(tau[self.torque_joints], -self.tau_max, self.tau_max)
         control = ControlOutput(tau, ddq, nominal.U, error)
         account = FilterOutput(
@@ -384,7 +388,8 @@ class CbfQpController(FollowerController):
             return None, np.zeros(len(p.h))
         duals = np.zeros(len(p.h)) if solution.z is None else np.asarray(solution.z)
         slack = z[p.nq :]
-        z[p.nq :] = np.maximum(slack, 0.0)  # the bound s >= 0 holds to the solver's tolerance
+        # a slack within the solver's primal tolerance of zero is round-off, not use
+        z[p.nq :] = np.where(slack > SLACK_TOLERANCE, slack, 0.0)
         return z, duals
 
     def braking(self, kin: Kinematics) -> np.ndarray:
@@ -402,14 +407,16 @@ class CbfQpController(FollowerController):
         multipliers: np.ndarray,
         ddq0: np.ndarray,
     ) -> AvoidanceOutput:
-        """The filter's effect in the field's terms: W = J ddq + Jdot dq - U, the task
-        acceleration the QP added; n = W_p / |W_p|; the projector as the field law's (every
-        contact's tangent planes for the end effector alone, I - n n^T for the whole robot);
+        """The filter's effect in the field's terms: W = J (ddq - ddq_0), the task
+        acceleration the QP added to the thesis controller's (ddq_0); n = W_p / |W_p|; the
+        projector as the field law's (every contact's tangent planes for the end effector
+        alone, I - n n^T for the whole robot);
         ``force`` each contact's barrier multiplier; ``joint_force`` the joint acceleration
         the QP added to the thesis's."""
         W = np.zeros(6)
         rows = self.rows
-        W[:rows] = kin.J[:rows] @ control.ddq + kin.jdot_dq[:rows] - control.U
+        added = control.ddq - ddq0
+        W[:rows] = kin.J[:rows] @ added
         W_p = W[:3]
         norm = float(np.linalg.norm(W_p))
         n = W_p / norm if norm > 1e-12 else np.zeros(3)
@@ -435,7 +442,7 @@ class CbfQpController(FollowerController):
             projector=projector,
             normal=n,
             force=force,
-            joint_force=control.ddq - ddq0,
+            joint_force=added,
         )
 
     def _constrained(self, barriers: BarrierRows) -> np.ndarray:
