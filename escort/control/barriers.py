@@ -162,13 +162,20 @@ class CollisionBarriers:
         self.radii = np.asarray(radii, dtype=float)
         self.whole_robot = bool(whole_robot)
         self.obstacles = list(obstacles)
-        self.moving = np.array([o.motion.moving for o in self.obstacles], dtype=bool)
         self.M = len(self.obstacles)
         self.stride = int(n_columns) + 1
         self.leader = leader
         self.leader_data = None if leader is None else leader.model.createData()
         self.leader_radii = None if leader is None else leader.capsule_radii.copy()
         self.safety_distance = float(safety_distance)
+        # per sensing column: what kind of body it is, and whether that body moves
+        columns = np.arange(self.stride)
+        self._kind = np.where(columns >= self.M, KIND_LEADER, KIND_OBSTACLE)
+        self._moves = columns >= self.M
+        self._moves[: self.M] = [o.motion.moving for o in self.obstacles]
+        self._moving_obstacles = np.flatnonzero(self._moves[: self.M]).tolist()
+        self._support = robot.capsule_support.T.astype(float)  # (nq, K)
+        self._JdJ = np.empty((12, self.nq))  # [J; dJ] of the follower this step
 
     def rows(
         self, t: float, kin: Kinematics, contacts: Contacts, leader: LeaderMotion | None = None
@@ -178,73 +185,98 @@ class CollisionBarriers:
         P = len(contacts.distance)
         if P == 0:
             return BarrierRows.empty(self.nq)
-        n = contacts.normal
-        row, bias = self._follower_rows(kin, contacts)
         key = contacts.key
+        row, bias = self._follower_rows(kin, contacts)
+        column = key % self.stride  # meaningless for self pairs, masked out below
         is_self = key >= SELF_KEY
-        column = np.where(is_self, -1, key % self.stride)
-        a_other = self._other_accelerations(t, contacts, column, leader)
-        bias = bias - np.einsum("pi,pi->p", n, a_other)
-        kind = np.where(is_self, KIND_SELF, np.where(column >= self.M, KIND_LEADER, KIND_OBSTACLE))
-        of_contact = np.arange(P)
-        keep = of_contact
-        A, b = row, bias
-        if is_self.any():
-            # a self pair's two sides: one barrier, rows and biases summed (module docstring)
-            side_b = is_self & ((key - SELF_KEY) >= SELF_OTHER_SIDE)
-            keep = np.flatnonzero(~side_b)
-            of_contact = np.empty(P, dtype=int)
-            of_contact[keep] = np.arange(len(keep))
-            barrier_of_key = {int(key[k]): int(of_contact[k]) for k in keep[is_self[keep]]}
-            for j in np.flatnonzero(side_b).tolist():
-                of_contact[j] = barrier_of_key[int(key[j]) - SELF_OTHER_SIDE]
-            A = np.zeros((len(keep), self.nq))
-            np.add.at(A, of_contact, row)
-            b = np.zeros(len(keep))
-            np.add.at(b, of_contact, bias)
+        n_self = np.count_nonzero(is_self)
+        moving = self._moves[column]
+        if n_self:
+            moving &= ~is_self
+        if np.count_nonzero(moving):
+            bias = bias - self._other_normal_accelerations(t, contacts, column, moving, leader)
+        kind = self._kind[column]
+        if not n_self:
+            d = contacts.distance
+            return BarrierRows(
+                d - self.safety_distance, contacts.d_dot, row, bias, d, kind, np.arange(P)
+            )
+        kind[is_self] = KIND_SELF
+        # a self pair's two sides are one barrier: rows and biases summed (module docstring)
+        side_b = key >= SELF_KEY + SELF_OTHER_SIDE
+        keep = (~side_b).nonzero()[0]
+        b_side = side_b.nonzero()[0]
+        kept_keys = key[keep]
+        order = np.argsort(kept_keys)
+        partner = order[np.searchsorted(kept_keys, key[b_side] - SELF_OTHER_SIDE, sorter=order)]
+        A, b = row[keep], bias[keep]
+        A[partner] += row[b_side]  # each a side has exactly one b side
+        b[partner] += bias[b_side]
+        of_contact = np.empty(P, dtype=int)
+        of_contact[keep] = np.arange(len(keep))
+        of_contact[b_side] = partner
         d = contacts.distance[keep]
         return BarrierRows(
             d - self.safety_distance, contacts.d_dot[keep], A, b, d, kind[keep], of_contact
         )
 
     def _follower_rows(self, kin: Kinematics, contacts: Contacts) -> tuple[np.ndarray, np.ndarray]:
-        """(n^T J_c (P, nq), n^T Jdot_c dq (P,)) at the follower's axis points."""
+        """(n^T J_c (P, nq), n^T Jdot_c dq (P,)) at the follower's axis points c."""
         n = contacts.normal
         if not self.whole_robot:  # the tool sphere: its centre is the tool point
-            J, jdot_dq = kin.J[:3], kin.jdot_dq[:3]
-            return n @ J, n @ jdot_dq
+            return n @ kin.J[:3], n @ kin.jdot_dq[:3]
         capsule = contacts.capsule
         c = contacts.point + self.radii[capsule][:, None] * n  # axis points
-        Jw, V, A = body_motion(self.robot, self.data, kin.q, kin.dq)
-        # n^T (v + omega x c) = [n; c x n]^T [v; omega] over the supporting joints
-        dual = np.concatenate([n, cross(c, n)], axis=1)  # (P, 6)
-        mask = self.robot.capsule_support[capsule]  # (P, nq)
-        row = (dual @ Jw) * mask
-        bias = np.einsum("pi,pi->p", n, point_accelerations(V, A, capsule, c))
+        pin.computeJointJacobiansTimeVariation(self.robot.model, self.data, kin.q, kin.dq)
+        JdJ = self._JdJ
+        JdJ[:6] = self.data.J
+        JdJ[6:] = self.data.dJ
+        VA = ((JdJ * kin.dq) @ self._support)[:, capsule]  # [v_O; omega; A_lin; A_ang] (12, P)
+        # n^T (v_O + omega x c) = [n; c x n]^T [v_O; omega]: the row is [n; c x n]^T J
+        dual = np.empty((len(n), 6))
+        dual[:, :3] = n
+        dual[:, 3:] = cross(c, n)
+        row = (dual @ JdJ[:6]) * self.robot.capsule_support[capsule]
+        # n^T (A_lin + A_ang x c + omega x v_c), v_c = v_O + omega x c (module docstring)
+        w = VA[3:6].T
+        v_c = VA[:3].T + cross(w, c)
+        bias = (dual * VA[6:].T).sum(axis=1) + (n * cross(w, v_c)).sum(axis=1)
         return row, bias
 
-    def _other_accelerations(
-        self, t: float, contacts: Contacts, column: np.ndarray, leader: LeaderMotion | None
+    def _other_normal_accelerations(
+        self,
+        t: float,
+        contacts: Contacts,
+        column: np.ndarray,
+        moving: np.ndarray,
+        leader: LeaderMotion | None,
     ) -> np.ndarray:
-        """Accelerations (P, 3) [m/s^2] of the other bodies' witnesses (zero for static
-        obstacles and for self pairs, whose other side is a contact of its own)."""
-        P = len(column)
-        out = np.zeros((P, 3))
+        """n^T a_o (P,) [m/s^2]: the other bodies' witness accelerations along the normal,
+        for the contacts ``moving`` (moving obstacles and leader capsules; zero elsewhere)."""
+        out = np.zeros(len(column))
         n = contacts.normal
         other = contacts.point - contacts.distance[:, None] * n  # the other body's witness
-        env = np.flatnonzero((column >= 0) & (column < self.M))
-        if len(env) and self.moving.any():
-            for i in env[self.moving[column[env]]].tolist():
-                state = self.obstacles[int(column[i])].state(t)
-                out[i] = state.point_acceleration(other[i])
-        on_leader = np.flatnonzero(column >= self.M)
-        if len(on_leader):
+        on_leader = moving & (column >= self.M)
+        for j in self._moving_obstacles:
+            rows = (moving & (column == j)).nonzero()[0]
+            if not len(rows):
+                continue
+            state = self.obstacles[j].state(t)
+            w, dw = state.omega, state.domega
+            if np.count_nonzero(w) or np.count_nonzero(dw):  # a + dw x r + w x (w x r)
+                r = other[rows] - state.x
+                a = state.a + cross(dw, r) + cross(w, cross(w, r))
+                out[rows] = (n[rows] * a).sum(axis=1)
+            else:  # a translating obstacle: every point accelerates at a
+                out[rows] = n[rows] @ state.a
+        if np.count_nonzero(on_leader):
             if leader is None or self.leader is None:
                 raise ControlError("contacts with leader capsules need the leader's motion")
-            lk = column[on_leader] - self.M
-            c = other[on_leader] - self.leader_radii[lk][:, None] * n[on_leader]  # its axis
+            rows = on_leader.nonzero()[0]
+            lk = column[rows] - self.M
+            c = other[rows] - self.leader_radii[lk][:, None] * n[rows]  # its axis points
             _, V, A = body_motion(
                 self.leader, self.leader_data, leader.kin.q, leader.kin.dq, leader.ddq
             )
-            out[on_leader] = point_accelerations(V, A, lk, c)
+            out[rows] = (n[rows] * point_accelerations(V, A, lk, c)).sum(axis=1)
         return out

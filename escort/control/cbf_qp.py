@@ -91,6 +91,7 @@ CONSTRAINTS = ("second_order", "velocity_damper")
 UNCONSTRAINED, SOLVED, FALLBACK = 0, 1, 2
 
 _INF = np.inf
+_BIG = 1e30  # "no bound" for the solver (DAQP's infinity)
 
 #: Slacks at or below DAQP's primal feasibility tolerance are round-off: reported as zero.
 SLACK_TOLERANCE = 1e-6
@@ -152,9 +153,9 @@ class FilterOutput(NamedTuple):
 
 class QpProblem(NamedTuple):
     """One step's QP in qpsolvers' form: minimize 1/2 z^T P z + q^T z subject to
-    G z <= h and lb <= z, with z = [ddq (nq); barrier slacks (B); joint slacks (L)];
-    ``n_barrier_rows`` the first rows of G (the collision barriers), ``n_slack_rows`` the
-    rows that have a slack (barriers and joint limits), the rest hard (torques)."""
+    G z <= h and lb <= z, with z = [ddq (nq); barrier slacks (B); joint slacks (L)]. The
+    rows of G: the B collision barriers, 2 L joint bounds (upper, then lower), then the
+    torque limits (hard)."""
 
     P: np.ndarray
     q: np.ndarray
@@ -162,8 +163,7 @@ class QpProblem(NamedTuple):
     h: np.ndarray
     lb: np.ndarray
     nq: int
-    n_barrier_rows: int
-    n_slack_rows: int
+    n_barriers: int
 
 
 class CbfQpController(FollowerController):
@@ -186,20 +186,37 @@ class CbfQpController(FollowerController):
     ) -> None:
         self.task = task
         self.robot = robot
-        self.nq = robot.nq
-        self.settings = settings or BarrierSettings()
+        self.nq = n = robot.nq
+        self.settings = s = settings or BarrierSettings()
         self.barriers = barriers
         self.dt = float(dt)
         self.rows = 2 if task.planar else 6
-        tau = np.broadcast_to(np.asarray(torque_limits, dtype=float), (self.nq,))
+        a1, a2 = s.rates
+        self._sum, self._product = a1 + a2, a1 * a2
+        tau = np.broadcast_to(np.asarray(torque_limits, dtype=float), (n,))
         self.torque_joints = np.flatnonzero(np.isfinite(tau))
         self.tau_max = tau[self.torque_joints].copy()
-        self.lower, self.upper = robot.lower.copy(), robot.upper.copy()
-        self.v_max = robot.velocity_limit.copy()
-        self.v_max[~(self.v_max > 0)] = np.inf  # a zero "limit" in a URDF means none
-        limited = np.isfinite(self.lower) | np.isfinite(self.upper) | np.isfinite(self.v_max)
-        self.limit_joints = np.flatnonzero(limited)
-        self._previous: np.ndarray | None = None  # last solution's ddq, the warm start
+        v_max = robot.velocity_limit.copy()
+        v_max[~(v_max > 0)] = np.inf  # a zero "limit" in a URDF means none
+        limited = np.isfinite(robot.lower) | np.isfinite(robot.upper) | np.isfinite(v_max)
+        j = self.limit_joints = np.flatnonzero(limited)
+        L = len(j)
+        # the joint bounds as 2 L rows sigma ddq_j <= bound: upper (sigma = +1), then lower
+        self._j2 = np.concatenate([j, j])
+        self._sigma = np.concatenate([np.ones(L), -np.ones(L)])
+        self._position = np.concatenate([robot.upper[j], -robot.lower[j]])
+        self._speed = np.concatenate([v_max[j], v_max[j]])
+        self._templates: dict[int, QpProblem] = {}
+        self._previous: np.ndarray | None = None  # the last solution's ddq: the warm start
+        self._no_rows = np.zeros((0, n)), np.zeros(0)
+        self._identity = np.eye(3)
+        self._identity.setflags(write=False)
+        self._zero3 = np.zeros(3)
+        self._zero3.setflags(write=False)
+        self._zero6 = np.zeros(6)
+        self._zero6.setflags(write=False)
+        self._zero_n = np.zeros(n)
+        self._zero_n.setflags(write=False)
 
     # ---- the FollowerController interface ------------------------------------------------
 
@@ -236,51 +253,46 @@ class CbfQpController(FollowerController):
         if error is None:
             error = tracking_error(kin, ref)
         nominal = self.task.command(kin, ref, None, error=error, t=t)  # the thesis's law
-        barriers = BarrierRows.empty(self.nq)
+        ddq0 = nominal.ddq
+        barriers = None
+        C, c_lower = self._no_rows
         if contacts is not None and self.barriers is not None and len(contacts.distance):
             barriers = self.barriers.rows(t, kin, contacts, leader)
-        C, c_lower = self._barrier_constraints(barriers)
-        lo, hi = self._joint_box(kin)
-        t_lo, t_hi = self._torque_box(kin)
-        ddq0 = nominal.ddq
-        Mt = kin.M[self.torque_joints]
+            C, c_lower = self._barrier_constraints(barriers)
+        bound = self._joint_bounds(kin)
+        T = len(self.torque_joints)
+        if T:
+            Mt = kin.M[self.torque_joints]
+            t_lo, t_hi = self._torque_box(kin)
+            torque = Mt @ ddq0
         feasible = (
-            bool(np.all(C @ ddq0 >= c_lower))
-            and bool(np.all(ddq0[self.limit_joints] >= lo))
-            and bool(np.all(ddq0[self.limit_joints] <= hi))
-            and (not len(Mt) or bool(np.all((Mt @ ddq0 >= t_lo) & (Mt @ ddq0 <= t_hi))))
+            not np.count_nonzero(C @ ddq0 < c_lower)
+            and not np.count_nonzero(self._sigma * ddq0[self._j2] > bound)
+            and (not T or not np.count_nonzero((torque < t_lo) | (torque > t_hi)))
         )
-        slack = np.zeros(len(c_lower) + len(lo))
-        multipliers = np.zeros(len(c_lower))
-        solve_us, active = 0.0, 0
-        if feasible:
-            status, ddq = UNCONSTRAINED, ddq0
+        if feasible:  # the thesis's ddq is the QP's solution (module docstring)
+            self._previous = None
+            account = FilterOutput(UNCONSTRAINED, len(c_lower), 0, 0.0, _min(barriers), 0.0)
+            return nominal, self._unchanged(contacts), account
+        problem = self.problem(kin, nominal.U, C, c_lower, bound)
+        tic = time.perf_counter()
+        z, duals = self._solve(problem)
+        solve_us = (time.perf_counter() - tic) * 1e6
+        if z is None:
+            status, ddq, slack, active = FALLBACK, self.braking(kin), 0.0, 0
+            multipliers = np.zeros(len(c_lower))
         else:
-            problem = self.problem(kin, nominal.U, C, c_lower, lo, hi, t_lo, t_hi)
-            tic = time.perf_counter()
-            z, duals = self._solve(problem)
-            solve_us = (time.perf_counter() - tic) * 1e6
-            if z is None:
-                status, ddq = FALLBACK, self.braking(kin)
-            else:
-                status, ddq = SOLVED, z[: self.nq]
-                slack = z[self.nq :]
-                multipliers = duals[: len(c_lower)]
-                active = int(np.count_nonzero(duals > 0.0))
+            status, ddq = SOLVED, z[: self.nq]
+            slack = float(z[self.nq :].max()) if len(z) > self.nq else 0.0
+            multipliers = duals[: len(c_lower)]
+            active = int(np.count_nonzero(duals > 0.0))
         self._previous = ddq if status == SOLVED else None
         tau = kin.M @ ddq + kin.h
-        if len(self.torque_joints):  # the braking action's limits; a solution's tolerance
+        if T:  # the braking action's limits; a solution's tolerance
             tau[self.torque_joints] = np.clip(tau[self.torque_joints], -self.tau_max, self.tau_max)
         control = ControlOutput(tau, ddq, nominal.U, error)
-        account = FilterOutput(
-            status,
-            len(c_lower),
-            active,
-            float(slack.max()) if len(slack) else 0.0,
-            float(barriers.h.min()) if len(barriers.h) else float("nan"),
-            solve_us,
-        )
-        terms = self._avoidance_terms(kin, contacts, barriers, control, multipliers, ddq0)
+        account = FilterOutput(status, len(c_lower), active, slack, _min(barriers), solve_us)
+        terms = self._changed(kin, contacts, barriers, ddq - ddq0, multipliers)
         return control, terms, account
 
     # ---- the QP's parts ------------------------------------------------------------------
@@ -290,29 +302,23 @@ class CbfQpController(FollowerController):
         slack); the velocity damper keeps only pairs closer than d_i."""
         s = self.settings
         if s.constraint == "second_order":
-            a1, a2 = s.rates
-            lower = -barriers.b - (a1 + a2) * barriers.h_dot - a1 * a2 * barriers.h
+            lower = -barriers.b - self._sum * barriers.h_dot - self._product * barriers.h
             return barriers.A, lower
         near = barriers.distance < s.damper_influence
         d = barriers.distance[near]
-        bound = -s.damper_gain * (d - s.damper_stop) / (s.damper_influence - s.damper_stop)
-        lower = -barriers.b[near] + (bound - barriers.h_dot[near]) / self.dt
+        floor = -s.damper_gain * (d - s.damper_stop) / (s.damper_influence - s.damper_stop)
+        lower = -barriers.b[near] + (floor - barriers.h_dot[near]) / self.dt
         return barriers.A[near], lower
 
-    def _joint_box(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) (L,) [rad/s^2] of the joints with limits: the tighter of the position
-        barriers (second order, rates a1, a2) and the velocity barriers (first order, a1)."""
-        a1, a2 = self.settings.rates
-        j = self.limit_joints
-        q, dq = kin.q[j], kin.dq[j]
-        with np.errstate(invalid="ignore"):  # inf - inf never occurs: limits are finite or inf
-            lo = np.maximum(
-                -(a1 + a2) * dq - a1 * a2 * (q - self.lower[j]), -a1 * (self.v_max[j] + dq)
-            )
-            hi = np.minimum(
-                -(a1 + a2) * dq + a1 * a2 * (self.upper[j] - q), a1 * (self.v_max[j] - dq)
-            )
-        return lo, hi
+    def _joint_bounds(self, kin: Kinematics) -> np.ndarray:
+        """bound (2 L,) [rad/s^2] with sigma ddq_j <= bound for the joints with limits, upper
+        rows then lower ones: the tighter of the position barrier (second order, rates a1,
+        a2: ddq <= -(a1 + a2) dq + a1 a2 (q_max - q)) and the velocity barrier (first order,
+        rate a1: ddq <= a1 (v_max - dq)), and the same mirrored for the lower limits."""
+        j2, sigma = self._j2, self._sigma
+        q, dq = sigma * kin.q[j2], sigma * kin.dq[j2]
+        position = self._product * (self._position - q) - self._sum * dq
+        return np.minimum(position, self.settings.rates[0] * (self._speed - dq))
 
     def _torque_box(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) with lo <= M ddq <= hi the torque limits, rows of the limited joints."""
@@ -328,56 +334,58 @@ class CbfQpController(FollowerController):
             k2 += singular_damping(J @ J.T, task.singular_region, task.singular_extra)
         return k2
 
-    def problem(
-        self,
-        kin: Kinematics,
-        U: np.ndarray,
-        C: np.ndarray,
-        c_lower: np.ndarray,
-        lo: np.ndarray,
-        hi: np.ndarray,
-        t_lo: np.ndarray,
-        t_hi: np.ndarray,
-    ) -> QpProblem:
-        """The step's QP (module docstring) in qpsolvers' form."""
-        n, B, L = self.nq, len(c_lower), len(lo)
-        T = len(t_lo)
-        s = self.settings
-        J = kin.J[: self.rows]
-        r = U - kin.jdot_dq[: self.rows]
+    def _template(self, B: int) -> QpProblem:
+        """The arrays of a QP with B barriers, their constant parts filled (slack weights,
+        slack columns, joint-bound rows), reused from step to step."""
+        p = self._templates.get(B)
+        if p is not None:
+            return p
+        n, L, T, s = self.nq, len(self.limit_joints), len(self.torque_joints), self.settings
         m = n + B + L
-        P = np.zeros((m, m))
-        P[:n, :n] = J.T @ J
-        P.flat[: n * (m + 1) : m + 1] += self.damping2(kin)
         weights = np.concatenate([np.full(B, s.slack_weight), np.full(L, s.limit_slack_weight)])
+        P = np.zeros((m, m))
         P.flat[n * (m + 1) :: m + 1] = weights
-        q = np.concatenate([-J.T @ r, weights])
+        q = np.concatenate([np.zeros(n), weights])
         G = np.zeros((B + 2 * L + 2 * T, m))
-        h = np.empty(len(G))
-        G[:B, :n] = -C
-        G[:B, n : n + B] = -np.eye(B)
-        h[:B] = -c_lower
-        rows = np.arange(L)
-        joints = self.limit_joints
-        G[B + rows, joints] = -1.0  # -ddq_j - s_j <= -lo_j
-        G[B + rows, n + B + rows] = -1.0
-        h[B : B + L] = -lo
-        G[B + L + rows, joints] = 1.0  # ddq_j - s_j <= hi_j
-        G[B + L + rows, n + B + rows] = -1.0
-        h[B + L : B + 2 * L] = hi
-        Mt = kin.M[self.torque_joints]
-        G[B + 2 * L : B + 2 * L + T, :n] = Mt  # M ddq <= tau_max - C dq - G
-        h[B + 2 * L : B + 2 * L + T] = t_hi
-        G[B + 2 * L + T :, :n] = -Mt
-        h[B + 2 * L + T :] = -t_lo
+        G[:B, n : n + B] = -np.eye(B)  # A ddq + s >= lower
+        rows = B + np.arange(2 * L)
+        G[rows, self._j2] = self._sigma  # sigma ddq_j - s_j <= bound
+        G[rows, n + B + np.arange(2 * L) % max(L, 1)] = -1.0
+        h = np.zeros(len(G))
         lb = np.concatenate([np.full(n, -_INF), np.zeros(B + L)])
-        return QpProblem(P, q, G, h, lb, n, B, B + 2 * L)
+        p = self._templates[B] = QpProblem(P, q, G, h, lb, n, B)
+        return p
+
+    def problem(
+        self, kin: Kinematics, U: np.ndarray, C: np.ndarray, c_lower: np.ndarray, bound: np.ndarray
+    ) -> QpProblem:
+        """The step's QP (module docstring) in qpsolvers' form; its arrays are reused by the
+        next step with as many barriers."""
+        n, B, L, T = self.nq, len(c_lower), len(self.limit_joints), len(self.torque_joints)
+        p = self._template(B)
+        J = kin.J[: self.rows]
+        P, G, h = p.P, p.G, p.h
+        P[:n, :n] = J.T @ J
+        P.flat[: n * (len(P) + 1) : len(P) + 1] += self.damping2(kin)
+        p.q[:n] = J.T @ (kin.jdot_dq[: self.rows] - U)
+        G[:B, :n] = -C
+        h[:B] = -c_lower
+        h[B : B + 2 * L] = np.minimum(bound, _BIG)  # a joint limited on one side only
+        if T:
+            Mt = kin.M[self.torque_joints]
+            t_lo, t_hi = self._torque_box(kin)
+            G[B + 2 * L : B + 2 * L + T, :n] = Mt  # M ddq <= tau_max - C dq - G
+            G[B + 2 * L + T :, :n] = -Mt
+            h[B + 2 * L : B + 2 * L + T] = t_hi
+            h[B + 2 * L + T :] = -t_lo
+        return p
 
     def _solve(self, p: QpProblem) -> tuple[np.ndarray | None, np.ndarray]:
         """(z, inequality multipliers (rows of G)) or (None, ...) when the solver fails."""
         initvals = None
         if self._previous is not None:
-            initvals = np.concatenate([self._previous, np.zeros(len(p.q) - p.nq)])
+            initvals = np.zeros(len(p.q))
+            initvals[: p.nq] = self._previous
         problem = qpsolvers.Problem(p.P, p.q, p.G, p.h, lb=p.lb)
         try:
             solution = qpsolvers.solve_problem(problem, self.settings.solver, initvals=initvals)
@@ -398,55 +406,57 @@ class CbfQpController(FollowerController):
 
     # ---- what the log shows ----------------------------------------------------------------
 
-    def _avoidance_terms(
+    def _projector(self, contacts: Contacts | None, n: np.ndarray | None) -> np.ndarray:
+        """The projector of the projected error, as the field law's: every contact's tangent
+        planes for the end effector alone, I - n n^T (n = W_p / |W_p|) for the whole robot."""
+        whole_robot = self.barriers is None or self.barriers.whole_robot
+        if not whole_robot and contacts is not None and len(contacts.distance):
+            return free_space_projector(contacts.normal)
+        if n is None:
+            return self._identity
+        return np.eye(3) - np.outer(n, n)
+
+    def _unchanged(self, contacts: Contacts | None) -> AvoidanceOutput:
+        """The avoidance terms of a step whose QP did not change the thesis's ddq."""
+        P = 0 if contacts is None else len(contacts.distance)
+        return AvoidanceOutput(
+            self._zero3, None, self._zero6, self._zero3, self._zero3,
+            self._projector(contacts, None), self._zero3, np.zeros(P), self._zero_n,
+        )  # fmt: skip
+
+    def _changed(
         self,
         kin: Kinematics,
         contacts: Contacts | None,
-        barriers: BarrierRows,
-        control: ControlOutput,
+        barriers: BarrierRows | None,
+        added: np.ndarray,
         multipliers: np.ndarray,
-        ddq0: np.ndarray,
     ) -> AvoidanceOutput:
         """The filter's effect in the field's terms: W = J (ddq - ddq_0), the task
-        acceleration the QP added to the thesis controller's (ddq_0); n = W_p / |W_p|; the
-        projector as the field law's (every contact's tangent planes for the end effector
-        alone, I - n n^T for the whole robot);
-        ``force`` each contact's barrier multiplier; ``joint_force`` the joint acceleration
-        the QP added to the thesis's."""
+        acceleration the QP added to the thesis controller's ddq_0; n = W_p / |W_p|; the
+        projector (:meth:`_projector`); ``force`` each contact's barrier multiplier;
+        ``joint_force`` the joint acceleration the QP added, ``added``."""
         W = np.zeros(6)
-        rows = self.rows
-        added = control.ddq - ddq0
-        W[:rows] = kin.J[:rows] @ added
-        W_p = W[:3]
-        norm = float(np.linalg.norm(W_p))
-        n = W_p / norm if norm > 1e-12 else np.zeros(3)
-        P = len(contacts.distance) if contacts is not None else 0
-        force = np.zeros(P)
-        if P and len(barriers.h):
+        W[: self.rows] = kin.J[: self.rows] @ added
+        norm = float(np.linalg.norm(W[:3]))
+        n = W[:3] / norm if norm > 1e-12 else None
+        force = np.zeros(0 if contacts is None else len(contacts.distance))
+        if barriers is not None and len(force):
             per_barrier = np.zeros(len(barriers.h))
-            near = self._constrained(barriers)
-            per_barrier[near] = multipliers
+            per_barrier[self._constrained(barriers)] = multipliers
             force = per_barrier[barriers.of_contact]
-        whole_robot = self.barriers is not None and self.barriers.whole_robot
-        if contacts is not None and P and not whole_robot:
-            projector = free_space_projector(contacts.normal)
-        else:
-            projector = np.eye(3) - np.outer(n, n)
-        zero = np.zeros(3)
         return AvoidanceOutput(
-            extra_position=zero,
-            extra_orientation=None,
-            W=W,
-            gamma=zero,
-            beta=zero,
-            projector=projector,
-            normal=n,
-            force=force,
-            joint_force=added,
-        )
+            self._zero3, None, W, self._zero3, self._zero3, self._projector(contacts, n),
+            self._zero3 if n is None else n, force, added,
+        )  # fmt: skip
 
     def _constrained(self, barriers: BarrierRows) -> np.ndarray:
         """Which barriers have a constraint row (all of them, or those within d_i)."""
         if self.settings.constraint == "second_order":
             return np.ones(len(barriers.h), dtype=bool)
         return barriers.distance < self.settings.damper_influence
+
+
+def _min(barriers: BarrierRows | None) -> float:
+    """The smallest barrier value h [m] (NaN without barriers)."""
+    return float(barriers.h.min()) if barriers is not None and len(barriers.h) else float("nan")

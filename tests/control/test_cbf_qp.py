@@ -82,10 +82,8 @@ def test_without_an_active_constraint_it_is_the_thesis_controller(rng, make):
         np.testing.assert_array_equal(control.tau, thesis.tau)
         np.testing.assert_array_equal(terms.W, np.zeros(6))
         # the same QP handed to the solver (every constraint inactive)
-        lo, hi = law._joint_box(kin)
-        t_lo, t_hi = law._torque_box(kin)
         empty = np.zeros((0, robot.nq)), np.zeros(0)
-        problem = law.problem(kin, thesis.U, *empty, lo, hi, t_lo, t_hi)
+        problem = law.problem(kin, thesis.U, *empty, law._joint_bounds(kin))
         z, _ = law._solve(problem)
         scale = np.abs(thesis.ddq).max()
         np.testing.assert_allclose(z[: robot.nq], thesis.ddq, rtol=0, atol=1e-9 * scale)
@@ -100,7 +98,9 @@ def solved_steps(sim: Simulation, n: int):
 
     def spy(problem):
         z, duals = solve(problem)
-        captured.append((problem, None if z is None else z.copy()))
+        # the law reuses the problem's arrays from step to step: keep this step's
+        frozen = problem._replace(**{k: getattr(problem, k).copy() for k in "PqGh"})
+        captured.append((frozen, None if z is None else z.copy()))
         return z, duals
 
     law._solve = spy
