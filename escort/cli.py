@@ -1,4 +1,4 @@
-"""The ``escort`` command line.
+"""The ``escort`` command line: ``run``, ``compare``, ``list``, ``info``, ``report``, ``open``.
 
 Every user error is an :class:`~escort.errors.EscortError`: it is printed on one or two
 lines, without a traceback, and the command exits with status 2.
@@ -150,6 +150,53 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     return 0
 
 
+def _scenario_paths(names: Sequence[str]) -> list[Path]:
+    """Scenario files from names, files or directories (every ``*.toml`` in one, sorted)."""
+    from escort.sim.scenario import find_scenario
+
+    paths: list[Path] = []
+    for name in names:
+        if Path(name).is_dir():
+            found = sorted(Path(name).glob("*.toml"))
+            if not found:
+                raise UsageError(f"{name}: a directory without scenario files (*.toml)")
+            paths += found
+        else:
+            paths.append(find_scenario(name))
+    return paths
+
+
+def cmd_compare(args: argparse.Namespace, console: Console) -> int:
+    """Run scenarios with several avoidance laws and tabulate them side by side."""
+    from escort.experiments.compare import compare, markdown, table, write_csv, write_html
+    from escort.run_dir import RunDirectory
+    from escort.sim.scenario import load_scenario
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration: must be a positive number of seconds, got {args.duration:g}")
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    scenarios = [load_scenario(p) for p in _scenario_paths(args.scenarios)]
+    out = args.out
+    directory = RunDirectory(out, force=args.force)
+    directory.check()
+    progress = None if args.quiet else (lambda what: console.print(f"running {what}"))
+    rows: list = []
+
+    def fill(staging: Path) -> None:
+        rows.extend(
+            compare(scenarios, methods, out=staging, duration=args.duration, progress=progress)
+        )
+        write_csv(rows, staging / "compare.csv")
+        write_html(rows, staging / "compare.html")
+        (staging / "compare.md").write_text(markdown(rows))
+
+    with directory.locked():
+        written = directory.write(fill, complete=True, marker={"compare": methods})
+    console.print(table(rows))
+    console.print(f"table: {written / 'compare.csv'}, page: {written / 'compare.html'}")
+    return 0
+
+
 @contextlib.contextmanager
 def _status(console: Console, quiet: bool, what: str) -> Iterator[None]:
     """A spinner with ``what`` while it runs (nothing when quiet or not on a terminal)."""
@@ -249,6 +296,31 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-report", action="store_true", help="do not write the report")
     run.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
     run.set_defaults(handler=cmd_run)
+
+    cmp = sub.add_parser(
+        "compare",
+        help="run scenarios with several avoidance laws, side by side",
+        description=f"{cmd_compare.__doc__} Writes compare.csv, compare.md, compare.html and "
+        "every run's directory (<scenario>/<method>/) into --out.",
+    )
+    cmp.add_argument(
+        "scenarios",
+        nargs="+",
+        metavar="SCENARIO",
+        help="scenario files, shipped names or directories of scenario files",
+    )
+    cmp.add_argument(
+        "--methods",
+        default="field,cbf_qp,velocity_damper",
+        help="comma-separated: field, cbf_qp, velocity_damper (default: all three)",
+    )
+    cmp.add_argument("--out", type=Path, default=Path("runs/compare"), help="default runs/compare")
+    cmp.add_argument(
+        "--force", action="store_true", help="replace --out even if escort did not write it"
+    )
+    cmp.add_argument("--duration", type=float, help="override every scenario's duration [s]")
+    cmp.add_argument("--quiet", action="store_true", help="no progress lines")
+    cmp.set_defaults(handler=cmd_compare)
 
     lst = sub.add_parser("list", help="list the shipped scenarios", description=cmd_list.__doc__)
     lst.set_defaults(handler=cmd_list)
