@@ -168,13 +168,23 @@ def _scenario_paths(names: Sequence[str]) -> list[Path]:
 
 def cmd_compare(args: argparse.Namespace, console: Console) -> int:
     """Run scenarios with several avoidance laws and tabulate them side by side."""
-    from escort.experiments.compare import compare, markdown, table, write_csv, write_html
+    from escort.experiments.compare import (
+        METHODS,
+        compare,
+        markdown,
+        table,
+        write_csv,
+        write_html,
+    )
     from escort.run_dir import RunDirectory
     from escort.sim.scenario import load_scenario
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration: must be a positive number of seconds, got {args.duration:g}")
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS] or ([] if methods else ["(none)"])
+    if unknown:
+        raise UsageError(f"--methods: unknown method {unknown[0]!r}; known: {', '.join(METHODS)}")
     scenarios = [load_scenario(p) for p in _scenario_paths(args.scenarios)]
     out = args.out
     directory = RunDirectory(out, force=args.force)

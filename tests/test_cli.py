@@ -28,7 +28,9 @@ def escort(*args, cwd=None):
     )
 
 
-@pytest.mark.parametrize("command", [[], ["info"], ["run"], ["list"], ["report"], ["open"]])
+@pytest.mark.parametrize(
+    "command", [[], ["info"], ["run"], ["compare"], ["list"], ["report"], ["open"]]
+)
 def test_help_on_every_command(command):
     result = escort(*command, "--help")
     assert result.returncode == 0
@@ -42,6 +44,35 @@ def test_run_end_to_end(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["steps"] == 301
     assert summary["nan_steps"] == 0
+
+
+def test_compare_end_to_end(tmp_path):
+    """Two scenarios, every law: the table, CSV, markdown and page; a row that cannot apply
+    (the barrier QP around the joint-space law) says so; the runs are kept."""
+    out = tmp_path / "cmp"
+    result = escort(
+        "compare", "5.9-elbow-wall-task-space", "5.9-elbow-wall-joint-space",
+        "--duration", "0.2", "--out", out, "--quiet",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    rows = (out / "compare.csv").read_text().splitlines()
+    assert rows[0].startswith("scenario,method,collisions [steps],min clearance [mm]")
+    assert len(rows) == 1 + 2 * 3
+    assert any(",cbf_qp,n/a (joint_space law)" in row for row in rows)
+    page = (out / "compare.html").read_text()
+    assert "velocity_damper" in page
+    assert "<script" not in page  # self-contained: nothing to load or run
+    assert "| 5.9-elbow-wall-task-space | cbf_qp | 0 |" in (out / "compare.md").read_text()
+    summary = json.loads(
+        (out / "5.9-elbow-wall-task-space" / "cbf_qp" / "summary.json").read_text()
+    )
+    assert summary["qp_fallback_steps"] == 0
+    assert "avoidance laws compared" in result.stdout
+    bad = escort(
+        "compare", "7.1-no-obstacles", "--methods", "field,potential", "--out", tmp_path / "x"
+    )
+    assert bad.returncode == 2
+    assert "unknown method 'potential'" in bad.stderr
 
 
 def test_run_by_shipped_name_into_default_directory(tmp_path):

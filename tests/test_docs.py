@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from escort.experiments.compare import with_method
 from escort.sim import schema
 from escort.sim.log import Layout, logged_keys
 from escort.sim.runner import run
@@ -40,7 +41,7 @@ def rows(text: str) -> dict[str, list[str]]:
 def test_every_log_key_is_documented_with_its_shape_and_unit():
     symbolic = Layout(
         nf="nf", Kf="Kf", nt="nf", nl="nl", Kl="Kl", M="M", Ke="Ke", Pm="Pm", Pj="Pj",
-        leader=True, world=True, tool=True,
+        leader=True, world=True, tool=True, barrier=True,
     )  # fmt: skip
     documented = rows(section(LOG_FORMAT, "`log.npz`"))
     for key in logged_keys(symbolic):
@@ -50,11 +51,15 @@ def test_every_log_key_is_documented_with_its_shape_and_unit():
 
 
 @pytest.fixture(
-    scope="module", params=["7.5-moving-spheres-elbow-up", "7.2-room-ttc", "6.7-elbow-hanging-box"]
+    scope="module",
+    params=["7.5-moving-spheres-elbow-up", "7.2-room-ttc", "6.7-elbow-hanging-box", "cbf_qp"],
 )
 def real_run(request, tmp_path_factory):
-    name = "6.7-elbow-hanging-box" if request.param == "6.7" else request.param
-    return run(load_scenario(name), out_dir=tmp_path_factory.mktemp("run") / name, duration=0.2)
+    name = request.param
+    scenario = load_scenario("7.2-room-distance" if name == "cbf_qp" else name)
+    if name == "cbf_qp":  # the barrier QP's keys, against a wall from the start
+        scenario = with_method(scenario, "cbf_qp")
+    return run(scenario, out_dir=tmp_path_factory.mktemp("run") / name, duration=0.2)
 
 
 def test_what_a_real_run_writes_is_documented(real_run):
