@@ -12,6 +12,7 @@ logging included). Goals: 7.1 ratio <= 3 and real-time factor >= 10 (issue 4); f
 median <= 150 us, ratio <= 3, real-time factor >= 5 (issue 5).
 
     .venv/bin/python benchmarks/step_bench.py [--scenario NAME ...] [--duration 5]
+        [--method field cbf_qp]   (each scenario with each avoidance law, in turn)
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import pinocchio as pin
 from rich.console import Console
 from rich.table import Table
 
+from escort.experiments.compare import with_method
 from escort.sim.loop import Simulation
 from escort.sim.runner import simulate
 from escort.sim.scenario import load_scenario
@@ -84,8 +86,11 @@ def coal_queries(sim: Simulation):
     return queries, len(pairs)
 
 
-def measure(name: str, duration: float, repeat: int) -> dict:
-    scenario = load_scenario(name).with_overrides(duration=duration)
+def measure(name: str, duration: float, repeat: int, method: str = "field") -> dict:
+    scenario = with_method(load_scenario(name), method)
+    if isinstance(scenario, str):
+        raise SystemExit(f"{name}: {scenario}")
+    scenario = scenario.with_overrides(duration=duration)
     result = simulate(scenario)  # the whole loop: plants, judge, logging, summary
     steps_us = result.log["control_step_us"]
 
@@ -106,7 +111,7 @@ def measure(name: str, duration: float, repeat: int) -> dict:
     number = 1000
     floor_us = float(np.median(timeit.repeat(bare, number=number, repeat=repeat))) / number * 1e6
     return {
-        "scenario": scenario.name,
+        "scenario": scenario.name if method == "field" else f"{scenario.name} ({method})",
         "pairs": n_pairs,
         "control_step_median_us": float(np.median(steps_us)),
         "control_step_p99_us": float(np.percentile(steps_us, 99)),
@@ -124,8 +129,18 @@ def main() -> None:
     )
     parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
     parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument(
+        "--method",
+        nargs="+",
+        default=["field"],
+        help="avoidance laws (escort compare's: field, cbf_qp, velocity_damper)",
+    )
     args = parser.parse_args()
-    rows = [measure(name, args.duration, args.repeat) for name in args.scenario]
+    rows = [
+        measure(name, args.duration, args.repeat, method)
+        for name in args.scenario
+        for method in args.method
+    ]
     table = Table(title=f"control step ({args.duration:g} s simulated each)")
     table.add_column("quantity")
     for row in rows:

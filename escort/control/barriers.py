@@ -72,8 +72,11 @@ class LeaderMotion(Protocol):
     """The leader's part of a step as the barriers read it: its evaluated state ``kin`` and
     its joint acceleration ``ddq`` [rad/s^2] (escort.sim.loop.LeaderStep is one)."""
 
-    kin: Kinematics
-    ddq: np.ndarray
+    @property
+    def kin(self) -> Kinematics: ...
+
+    @property
+    def ddq(self) -> np.ndarray: ...
 
 
 class BarrierRows(NamedTuple):
@@ -166,7 +169,6 @@ class CollisionBarriers:
         self.stride = int(n_columns) + 1
         self.leader = leader
         self.leader_data = None if leader is None else leader.model.createData()
-        self.leader_radii = None if leader is None else leader.capsule_radii.copy()
         self.safety_distance = float(safety_distance)
         # per sensing column: what kind of body it is, and whether that body moves
         columns = np.arange(self.stride)
@@ -274,7 +276,8 @@ class CollisionBarriers:
                 raise ControlError("contacts with leader capsules need the leader's motion")
             rows = on_leader.nonzero()[0]
             lk = column[rows] - self.M
-            c = other[rows] - self.leader_radii[lk][:, None] * n[rows]  # its axis points
+            radii = self.leader.capsule_radii[lk]
+            c = other[rows] - radii[:, None] * n[rows]  # its axis points
             _, V, A = body_motion(
                 self.leader, self.leader_data, leader.kin.q, leader.kin.dq, leader.ddq
             )

@@ -250,6 +250,8 @@ class CbfQpController(FollowerController):
         """This step's torques from the QP, the avoidance terms for the log (what the filter
         changed) and the QP's account, for the evaluated state ``kin`` at ``t`` [s], the
         reference ``ref``, the sensed ``contacts`` (None: none) and the leader's motion."""
+        if kin.M is None or kin.h is None:
+            raise ControlError("the barrier QP needs the follower's M and C dq + G")
         if error is None:
             error = tracking_error(kin, ref)
         nominal = self.task.command(kin, ref, None, error=error, t=t)  # the thesis's law
@@ -262,7 +264,7 @@ class CbfQpController(FollowerController):
         bound = self._joint_bounds(kin)
         T = len(self.torque_joints)
         if T:
-            Mt = kin.M[self.torque_joints]
+            Mt = _M(kin)[self.torque_joints]
             t_lo, t_hi = self._torque_box(kin)
             torque = Mt @ ddq0
         feasible = (
@@ -287,7 +289,7 @@ class CbfQpController(FollowerController):
             multipliers = duals[: len(c_lower)]
             active = int(np.count_nonzero(duals > 0.0))
         self._previous = ddq if status == SOLVED else None
-        tau = kin.M @ ddq + kin.h
+        tau = _M(kin) @ ddq + _h(kin)
         if T:  # the braking action's limits; a solution's tolerance
             tau[self.torque_joints] = np.clip(tau[self.torque_joints], -self.tau_max, self.tau_max)
         control = ControlOutput(tau, ddq, nominal.U, error)
@@ -322,7 +324,7 @@ class CbfQpController(FollowerController):
 
     def _torque_box(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) with lo <= M ddq <= hi the torque limits, rows of the limited joints."""
-        h = kin.h[self.torque_joints]
+        h = _h(kin)[self.torque_joints]
         return -self.tau_max - h, self.tau_max - h
 
     def damping2(self, kin: Kinematics) -> float:
@@ -372,7 +374,7 @@ class CbfQpController(FollowerController):
         h[:B] = -c_lower
         h[B : B + 2 * L] = np.minimum(bound, _BIG)  # a joint limited on one side only
         if T:
-            Mt = kin.M[self.torque_joints]
+            Mt = _M(kin)[self.torque_joints]
             t_lo, t_hi = self._torque_box(kin)
             G[B + 2 * L : B + 2 * L + T, :n] = Mt  # M ddq <= tau_max - C dq - G
             G[B + 2 * L + T :, :n] = -Mt
@@ -460,3 +462,15 @@ class CbfQpController(FollowerController):
 def _min(barriers: BarrierRows | None) -> float:
     """The smallest barrier value h [m] (NaN without barriers)."""
     return float(barriers.h.min()) if barriers is not None and len(barriers.h) else float("nan")
+
+
+def _M(kin: Kinematics) -> np.ndarray:
+    """The follower's M (checked present at the start of the step)."""
+    assert kin.M is not None
+    return kin.M
+
+
+def _h(kin: Kinematics) -> np.ndarray:
+    """The follower's C dq + G (checked present at the start of the step)."""
+    assert kin.h is not None
+    return kin.h

@@ -17,6 +17,7 @@ from escort.control.cbf_qp import (
 )
 from escort.control.follower import TaskSpaceController
 from escort.errors import ControlError, ScenarioError
+from escort.experiments.reproduce import no_collision
 from escort.robots import kr16, panda
 from escort.sim.loop import Simulation
 from escort.sim.runner import simulate
@@ -256,3 +257,14 @@ def test_settings_and_scenarios_are_checked():
     text = text.replace("[avoidance]", '[avoidance]\nmethod = "cbf_qp"')
     with pytest.raises(ScenarioError, match="task_space"):
         Simulation(load_scenario(THESIS / "5.9-elbow-wall-joint-space.toml", text=text))
+
+
+def test_the_projected_error_claim_of_5_9_holds_for_the_barrier_qp():
+    """Section 5.9's claim, judged by reproduce's own finding: the infeasible target beyond
+    the wall leaves zero error projected on the wall (< 1 mm), with the QP as with the
+    field: the QP changes the task acceleration only along the wall's normal."""
+    result = simulate(cbf_scenario("5.9-elbow-wall-task-space"))
+    assert no_collision(result).holds
+    assert result.summary["final_projected_position_error_m"] < 1e-3
+    d = result.log["estimated_distance"][:, 0, 0]
+    assert abs(d[-1] - 0.02) < 1e-4  # it rests on the barrier, d = d_safe
