@@ -35,6 +35,8 @@ bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/robot_bench.py
 	$(BIN)/python benchmarks/distance_bench.py
 	$(BIN)/python benchmarks/step_bench.py
+	$(BIN)/python benchmarks/qp_bench.py
+	$(BIN)/python benchmarks/law_bench.py
 
 # The README's picture of the flagship report (needs Debian's chromium, as the browser test).
 screenshot: docs/report-screenshot.png
