@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import qpsolvers
 
 from escort.control.avoidance import Avoidance
 from escort.control.barriers import CollisionBarriers
@@ -372,6 +373,17 @@ def build_barrier_qp(
         )
     task = build_controller(scenario, follower, [])
     assert isinstance(task, TaskSpaceController)
+    if av.damper_influence <= av.damper_stop:
+        raise scenario.fail(
+            ["avoidance", "damper_stop"],
+            f"must be below damper_influence ({av.damper_influence} m), got {av.damper_stop} m",
+        )
+    if av.qp_solver not in qpsolvers.available_solvers:
+        raise scenario.fail(
+            ["avoidance", "qp_solver"],
+            f"{av.qp_solver!r} is not installed (installed: "
+            f"{', '.join(qpsolvers.available_solvers)})",
+        )
     try:
         settings = BarrierSettings(
             constraint=av.constraint,

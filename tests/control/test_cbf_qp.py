@@ -257,6 +257,9 @@ def test_settings_and_scenarios_are_checked():
     text = text.replace("[avoidance]", '[avoidance]\nmethod = "cbf_qp"')
     with pytest.raises(ScenarioError, match="task_space"):
         Simulation(load_scenario(THESIS / "5.9-elbow-wall-joint-space.toml", text=text))
+    bad = cbf_text("5.9-elbow-wall-task-space", "damper_influence = 0.04\n")
+    with pytest.raises(ScenarioError, match=r"avoidance\.damper_stop.*below damper_influence"):
+        Simulation(load_scenario(THESIS / "5.9-elbow-wall-task-space.toml", text=bad))
 
 
 def test_the_projected_error_claim_of_5_9_holds_for_the_barrier_qp():
