@@ -22,8 +22,12 @@ from escort.control.barriers import (
     body_motion,
     point_accelerations,
 )
-from escort.robots import kr16, panda
+from escort.geometry import Obstacle
+from escort.geometry.tables import motion_from_table, shape_from_table
+from escort.robots import kr16, panda, planar_elbow
+from escort.sensing.bodies import FollowerBodies
 from escort.sensing.coal_pairs import SELF_KEY, SELF_OTHER_SIDE
+from escort.sensing.world import World
 from escort.sim.loop import Simulation
 from escort.sim.scenario import SCENARIO_ROOT, load_scenario
 
@@ -229,3 +233,52 @@ def test_barrier_derivatives_along_a_simulated_trajectory():
     # The effect of what the model leaves out: at rest a barrier with a1 a2 = 100 1/s^2 holds
     # h >= -|neglected| / (a1 a2): here under 5 mm, inside the default d_safe of 20 mm.
     assert largest < 0.5, largest
+
+
+def test_the_neglected_part_against_a_rotating_face_is_its_closed_form(rng):
+    """The tool sphere near a face of a box turning at omega: the model's error is exactly
+    2 n'^T v_rel - (d + r) |n'|^2 with n' = omega x n (docs/control.md), the part the model
+    leaves out; finite differences of coal's distance along the local motion measure it."""
+    robot = planar_elbow()
+    box = Obstacle(
+        shape_from_table({"kind": "box", "half_extents": [0.2, 0.15, 0.3]}),
+        motion_from_table(
+            {"kind": "linear", "position": [1.5, 1.25, 0.0], "angular_velocity": [0, 0, 0.6]}
+        ),
+    )
+    world = World(
+        FollowerBodies(robot, whole_robot=False, tool_radius=0.05),
+        [box],
+        sensing_range=0.5,
+        backend="exact",
+    )
+    barriers = CollisionBarriers(
+        robot, world.bodies.radii, whole_robot=False, obstacles=[box], n_columns=1
+    )
+    checked = 0
+    for _ in range(10):
+        q = np.deg2rad([60.0, -60.0]) + rng.uniform(-0.05, 0.05, 2)  # 0.2 m under the face
+        dq, ddq = rng.uniform(-0.5, 0.5, 2), rng.uniform(-2.0, 2.0, 2)
+        t = rng.uniform(0.0, 0.2)  # the face turns by up to 0.12 rad: its witness stays inside
+        kin = robot.kinematics(q, dq)
+        contacts = world.sense(t, kin, None).contacts
+        if len(contacts.distance) != 1:
+            continue
+        rows = barriers.rows(t, kin, contacts)
+
+        def distance(s, q=q, dq=dq, ddq=ddq, t=t):
+            moved = robot.kinematics(q + s * dq + 0.5 * s * s * ddq, dq + s * ddq)
+            return world.sense(t + s, moved, None).contacts.distance[0]
+
+        d = [distance(s) for s in (-EPS, 0.0, EPS)]
+        h_ddot = (d[2] - 2 * d[1] + d[0]) / EPS**2
+        n, r = contacts.normal[0], world.bodies.radii[0]
+        state = box.state(t)
+        witness = contacts.point[0] - contacts.distance[0] * n
+        v_rel = kin.v[:3] - state.point_velocity(witness)
+        n_dot = np.cross(state.omega, n)
+        left_out = 2 * n_dot @ v_rel - (contacts.distance[0] + r) * n_dot @ n_dot
+        assert h_ddot - (rows.A @ ddq + rows.b)[0] == pytest.approx(left_out, abs=1e-5)
+        assert contacts.distance[0] > 0.05
+        checked += 1
+    assert checked >= 5
