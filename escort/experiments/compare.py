@@ -198,6 +198,7 @@ th { background: #f4f4f4; vertical-align: bottom; }
 td.name, th.name { text-align: left; }
 tr.first td { border-top: 2px solid #999; }
 td.bad { color: #b00; font-weight: bold; }
+td.note { text-align: left; color: #666; font-style: italic; }
 .unit { font-weight: normal; color: #666; }
 """
 
@@ -215,9 +216,12 @@ def write_html(rows: Sequence[Row], path: Path, title: str = "avoidance laws com
         css = ' class="first"' if row.scenario != previous else ""
         previous = row.scenario
         tds = []
-        for (header, _, _, _, _), value in zip(COLUMNS, values, strict=True):
-            bad = header == "collisions" and value not in ("0", "-", "")
-            tds.append(f"<td{' class=bad' if bad else ''}>{html.escape(value)}</td>")
+        if not row.summary:  # the method did not apply: say why across the columns
+            tds.append(f'<td class="note" colspan="{len(COLUMNS)}">{html.escape(row.note)}</td>')
+        else:
+            for (header, _, _, _, _), value in zip(COLUMNS, values, strict=True):
+                bad = header == "collisions" and value.isdigit() and value != "0"
+                tds.append(f"<td{' class=bad' if bad else ''}>{html.escape(value)}</td>")
         body.append(
             f'<tr{css}><td class="name">{html.escape(row.scenario)}</td>'
             f'<td class="name">{html.escape(row.method)}</td>{"".join(tds)}</tr>'
