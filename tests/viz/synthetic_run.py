@@ -484,6 +484,7 @@ def synthetic_log(
         "rms_orientation_error_rad": float(np.sqrt(np.mean(angle**2))),
         "final_orientation_error_rad": float(np.mean(angle[last])),
         "max_torque_nm": float(np.max(np.abs(tau_f))),
+        "rms_torque_nm": float(np.sqrt(np.mean(tau_f**2))),
         "saturated_steps": int(np.sum(np.any(log["follower_tau_saturated"], axis=1))),
         "min_det_j": float(np.min(np.abs(F["det"]))),
         "min_manipulability": float(np.min(np.abs(F["det"]))),

@@ -46,7 +46,9 @@ def test_the_synthetic_logs_are_the_simulator_s_log(run3d, run_free):
     documented = (CONTRACT.read_text().split("## `summary.json`")[1]).split("\n")
     keys = {line.split("`")[1] for line in documented if line.startswith("| `")}
     assert set(summary) <= keys, set(summary) - keys
-    assert keys - set(summary) <= {"initial_contacts", "initial_outside_limits"}
+    optional = {"initial_contacts", "initial_outside_limits"}  # an opted-in unsafe start
+    optional |= {"barrier_slack_steps", "qp_solved_steps", "qp_fallback_steps"}  # cbf_qp only
+    assert keys - set(summary) <= optional
 
 
 def test_shapes_and_units(run3d):
