@@ -37,6 +37,8 @@ bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/robot_bench.py
 	$(BIN)/python benchmarks/distance_bench.py
 	$(BIN)/python benchmarks/step_bench.py
+	$(BIN)/python benchmarks/qp_bench.py
+	$(BIN)/python benchmarks/law_bench.py
 
 # The benchmark campaign of docs/safety.md: 1000 feasible scenes of 5 s, seed 1, on every
 # core (hours on two cores; rerun to resume). Its page: runs/campaign-feasible-1/report.html

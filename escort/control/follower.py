@@ -244,11 +244,17 @@ class TaskSpaceController(FollowerController):
         """(I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)), or 0 when both gains
         are zero or the task leaves nothing free (a square J far from singularities, where
         the term is below 1e-6 of its argument)."""
+        pull = self.posture_pull(factor, kin)
+        return 0.0 if pull is None else factor.null_space(pull)
+
+    def posture_pull(self, factor: DampedFactor, kin: Kinematics) -> np.ndarray | None:
+        """v = -posture_kd dq - posture_kp (q - q_posture) (nq,) [rad/s^2], the joint
+        acceleration whose null-space part the law adds, or None where it adds nothing
+        (:meth:`_posture_term`)."""
         if self.posture is None:
             self.posture = kin.q.copy()
         if self.posture_kp == 0.0 and self.posture_kd == 0.0:
-            return 0.0
+            return None
         if factor.extra2 == 0.0 and factor.J.shape[0] == factor.J.shape[1]:
-            return 0.0
-        pull = -self.posture_kd * kin.dq - self.posture_kp * (kin.q - self.posture)
-        return factor.null_space(pull)
+            return None
+        return -self.posture_kd * kin.dq - self.posture_kp * (kin.q - self.posture)

@@ -15,8 +15,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import qpsolvers
 
 from escort.control.avoidance import Avoidance
+from escort.control.barriers import CollisionBarriers
+from escort.control.cbf_qp import BarrierSettings, CbfQpController
 from escort.control.follower import FollowerController, TaskSpaceController
 from escort.control.inverse import DampedInverse
 from escort.control.joint_space import JointSpaceController
@@ -262,6 +265,16 @@ def ignored_pairs(scenario: Scenario, follower: Robot) -> dict[int, list[int]]:
     return out
 
 
+def sensing_range(av: schema.AvoidanceSpec) -> float:
+    """``[avoidance] sensing_range``, by default rho0; the velocity damper's default reaches
+    at least its influence distance d_i (NEO's pairs all enter its QP)."""
+    if av.sensing_range is not None:
+        return av.sensing_range
+    if av.method == "cbf_qp" and av.constraint == "velocity_damper":
+        return max(av.rho0, av.damper_influence)
+    return av.rho0
+
+
 def build_world(
     scenario: Scenario,
     follower: Robot,
@@ -279,7 +292,7 @@ def build_world(
         world = World(
             bodies,
             obstacles,
-            sensing_range=av.rho0 if av.sensing_range is None else av.sensing_range,
+            sensing_range=sensing_range(av),
             leader=leader if av.leader_links else None,
             self_collision=av.self_collision,
             backend=av.backend,
@@ -354,6 +367,68 @@ def build_avoidance(
         gamma_acceleration=gamma_acceleration,
         planar=follower.planar,
         orientation_loop=task,
+    )
+
+
+def build_barrier_qp(
+    scenario: Scenario,
+    follower: Robot,
+    plant: Plant,
+    world: World,
+    leader: Robot | None,
+    av: schema.AvoidanceSpec,
+) -> CbfQpController:
+    """The barrier QP of ``[avoidance] method = "cbf_qp"`` (escort.control.cbf_qp) around the
+    task-space law of ``[follower.controller]``."""
+    spec = scenario.spec.follower.controller
+    if not isinstance(spec, schema.TaskSpaceSpec):
+        raise scenario.fail(
+            ["avoidance", "method"], "cbf_qp tracks the task-space law: needs kind = task_space"
+        )
+    # the task law unlimited: the QP holds the torque and joint limits itself
+    unlimited = np.full(follower.nq, np.inf)
+    task = build_controller(scenario, follower, [], unlimited, build_inverse(scenario, follower))
+    assert isinstance(task, TaskSpaceController)
+    if av.damper_influence <= av.damper_stop:
+        raise scenario.fail(
+            ["avoidance", "damper_stop"],
+            f"must be below damper_influence ({av.damper_influence} m), got {av.damper_stop} m",
+        )
+    if av.qp_solver not in qpsolvers.available_solvers:
+        raise scenario.fail(
+            ["avoidance", "qp_solver"],
+            f"{av.qp_solver!r} is not installed (installed: "
+            f"{', '.join(qpsolvers.available_solvers)})",
+        )
+    try:
+        settings = BarrierSettings(
+            constraint=av.constraint,
+            rates=(av.barrier_rates[0], av.barrier_rates[1]),
+            damper_influence=av.damper_influence,
+            damper_stop=av.damper_stop,
+            damper_gain=av.damper_gain,
+            slack_weight=av.slack_weight,
+            limit_slack_weight=av.limit_slack_weight,
+            solver=av.qp_solver,
+        )
+    except ControlError as exc:
+        raise scenario.fail(["avoidance", "method"], str(exc)) from exc
+    barriers = CollisionBarriers(
+        follower,
+        world.bodies.radii,
+        whole_robot=world.bodies.whole_robot,
+        obstacles=world.environment,
+        n_columns=world.n_columns,
+        leader=leader if world.Kl else None,
+        safety_distance=av.safety_distance,
+    )
+    return CbfQpController(
+        task,
+        follower,
+        torque_limits=plant.torque_limits,
+        dt=scenario.spec.scenario.dt,
+        barriers=barriers,
+        settings=settings,
     )
 
 
@@ -464,12 +539,15 @@ class LeaderParts:
 @dataclass
 class AvoidanceParts:
     """Obstacle avoidance in a run: the ``[avoidance]`` ``spec``, the ``world`` the
-    follower's controller senses, the avoidance ``law`` and the exact ``judge``."""
+    follower's controller senses, the avoidance ``law`` (the fields; None with
+    ``method = "cbf_qp"``), the exact ``judge``, and the barrier QP ``filter`` that is the
+    avoidance and the follower law in one (``method = "cbf_qp"``; None with the fields)."""
 
     spec: schema.AvoidanceSpec
     world: World
-    law: Avoidance
+    law: Avoidance | None
     judge: ClearanceJudge
+    filter: CbfQpController | None = None
 
 
 @dataclass
@@ -528,15 +606,20 @@ def build(scenario: Scenario) -> Parts:
     obstacles: list[Obstacle] = []
     avoidance = None
     inverse = build_inverse(scenario, follower)
+    plant = build_plant(scenario, "follower", follower)
+    controller = None
     if spec.obstacles or spec.avoidance is not None:
         av = spec.avoidance or schema.AvoidanceSpec()
         obstacles = build_obstacles(scenario)
-        world, judge = build_world(
-            scenario, follower, q0, obstacles, None if leader is None else leader.robot
-        )
-        law = build_avoidance(scenario, follower, av, inverse)
-        avoidance = AvoidanceParts(av, world, law, judge)
-    plant = build_plant(scenario, "follower", follower)
+        leader_robot = None if leader is None else leader.robot
+        world, judge = build_world(scenario, follower, q0, obstacles, leader_robot)
+        if av.method == "cbf_qp":
+            qp = build_barrier_qp(scenario, follower, plant, world, leader_robot, av)
+            avoidance = AvoidanceParts(av, world, None, judge, filter=qp)
+            controller = qp
+        else:
+            law = build_avoidance(scenario, follower, av, inverse)
+            avoidance = AvoidanceParts(av, world, law, judge)
     return Parts(
         scenario=scenario,
         dt=dt,
@@ -544,7 +627,8 @@ def build(scenario: Scenario) -> Parts:
         follower=follower,
         follower_plant=plant,
         q0_follower=q0,
-        controller=build_controller(scenario, follower, obstacles, plant.torque_limits, inverse),
+        controller=controller
+        or build_controller(scenario, follower, obstacles, plant.torque_limits, inverse),
         leader=leader,
         reference=reference,
         avoidance=avoidance,
