@@ -517,6 +517,38 @@ def reproduce(
     return findings
 
 
+#: What changed the figures since the first reproduction (2026-12-12), and why; each cause
+#: was measured by running the scenario with the change switched off.
+CHANGES = [
+    "## Why figures changed since the first reproduction",
+    "",
+    "- **Time-to-collision field (issue 17)**: escort's TTC field is discretized implicitly and",
+    "  guarded (docs/control.md), so 7.2-room-ttc keeps 10.0 mm instead of 0.9 mm and no longer",
+    "  chatters; the oscillation claim is judged at four thresholds and two rates for (5.4)",
+    "  alone (table below), and (5.4) alone is shown to touch the wall (refuted: the thesis's",
+    '  "collides only at t = infinity" does not survive discretization and bounded torques).',
+    "  The scalar system of 6.6.2 now creeps to the wall as d' = -r d does (0.000 mm left after",
+    "  8 s instead of 0.045 mm), never crossing it.",
+    "- **Singularity-robust inverse by default (issue 12)**: the damping grows below",
+    "  sigma_min = 0.05. 7.1 ends with the wrist inside that region (sigma_min = 0.031 at",
+    "  t = 20 s), so its final error is 0.105 mm instead of 0.0005 mm (`singular_region = 0`",
+    "  gives 0.0005 mm back); still well under the claim's 1 mm.",
+    "- **Rated joint speeds and torque limits by default (issue 12)**: 7.5 elbow-down ran its",
+    "  joints at up to 2.7 times the KR16's rated speeds; held to them, it tracks worse (RMS",
+    "  484 mm instead of 380 mm; 471-493 mm with the torque limits or the speed limits off,",
+    "  so the envelope, not one limit alone, is the cause) and keeps 29-32 mm from the spheres",
+    "  instead of 53 mm. The claim (elbow-down tracks markedly worse) holds more strongly.",
+    "- **6.4.1 (the acceleration term of gamma)**: with bounded torques and joint speeds the",
+    "  run no longer diverges; the claim is judged on the projected error, which is then",
+    "  about four times that of leaving gamma out (115 mm against 30 mm). It held",
+    "  unconditionally before; it can now fail.",
+    "- 6.7 with gamma (26.7 mm instead of 24.9 mm) and 7.3 (about 97 mm instead of 104 mm",
+    "  of clearance) change with the same new defaults; which of them moves each was not",
+    "  measured separately.",
+    "",
+]
+
+
 def markdown(findings: list[Finding], seconds: float, tables: dict | None = None) -> str:
     lines = [
         "# Reproduction: what the thesis claims, measured",
@@ -538,6 +570,7 @@ def markdown(findings: list[Finding], seconds: float, tables: dict | None = None
         cells = [f.section, f.claim, f.measured, f.verdict]
         lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     lines.append("")
+    lines += CHANGES
     if tables and "7.2" in tables:
         lines += [
             "## 7.2: oscillation near contact, per wall",
