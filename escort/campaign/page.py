@@ -78,9 +78,13 @@ def _is_divergence(r: dict) -> bool:
     return r["status"] == "diverged"
 
 
-def rate_rows(records: list[dict]) -> list[tuple[str, int, int, int, int]]:
-    """(group, scenes, collisions, divergences, failures) for all scenes, per field and per
-    follower and leader robot."""
+def _lost_control(r: dict) -> bool:
+    return "lost control" in r.get("categories", [])
+
+
+def rate_rows(records: list[dict]) -> list[tuple[str, int, int, int, int, int]]:
+    """(group, scenes, collisions, divergences, unflagged losses of control, failures) for
+    all scenes, per field and per follower and leader robot."""
     groups: list[tuple[str, list[dict]]] = [("all scenes", records)]
     for key, label in (("field", "field"), ("follower", "follower"), ("leader", "leader")):
         values = sorted({str(r.get("params", {}).get(key)) for r in records})
@@ -92,6 +96,7 @@ def rate_rows(records: list[dict]) -> list[tuple[str, int, int, int, int]]:
             len(rs),
             sum(_is_collision(r) for r in rs),
             sum(_is_divergence(r) for r in rs),
+            sum(_lost_control(r) for r in rs),
             sum(r["status"] in FAILED_STATUSES for r in rs),
         )
         for name, rs in groups
@@ -282,10 +287,11 @@ def _scene_rows(store, records, runs=True):
 
 def _rates_section(records) -> str:
     rows = [
-        [_esc(name), n, _rate(c, n), _rate(d, n), _rate(f, n)]
-        for name, n, c, d, f in rate_rows(records)
+        [_esc(name), n, _rate(c, n), _rate(d, n), _rate(lost, n), _rate(f, n)]
+        for name, n, c, d, lost, f in rate_rows(records)
     ]
-    return _table(["scenes", "n", "collisions", "divergences", "any failure"], rows)
+    header = ["scenes", "n", "collisions", "divergences", "lost control", "any failure"]
+    return _table(header, rows)
 
 
 def _header(campaign: dict, records: list[dict]) -> str:
@@ -320,8 +326,9 @@ def write_page(store: CampaignStore, target: Path | None = None, runs: bool = Tr
         '<p class="small">Each cell: scenes with the event (rate; 95 % Wilson interval; '
         "&le; the exact 95 % Clopper-Pearson upper bound). Collisions are any exact "
         "clearance &le; 0 (obstacles, the leader's links, the follower itself); divergences "
-        "are runs escort stopped (a non-finite or diverging state); failures add lost "
-        "control, timeouts, crashes and rejections.</p>",
+        "are runs escort stopped (a non-finite or diverging state); lost control: runs escort "
+        "did not stop whose joints went more than 0.1 rad past their limits or faster than "
+        "twice their rated speed; failures add timeouts, crashes and rejections.</p>",
         _rates_section(records),
         "<h2>Failure categories</h2>",
         _categories(records),
@@ -401,11 +408,12 @@ def rates_markdown(records: list[dict]) -> str:
         return f"{k} ({100 * k / n:.1f} %, {100 * lo:.1f}-{100 * hi:.1f} %)" if n else "-"
 
     lines = [
-        "| scenes | n | collisions | divergences | any failure |",
-        "| --- | --- | --- | --- | --- |",
+        "| scenes | n | collisions | divergences | lost control | any failure |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
-    for name, n, c, d, f in rate_rows(records):
-        lines.append(f"| {name} | {n} | {cell(c, n)} | {cell(d, n)} | {cell(f, n)} |")
+    for name, n, c, d, lost, f in rate_rows(records):
+        cells = " | ".join(cell(k, n) for k in (c, d, lost, f))
+        lines.append(f"| {name} | {n} | {cells} |")
     return "\n".join(lines) + "\n"
 
 
