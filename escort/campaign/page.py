@@ -222,14 +222,23 @@ def _categories(records: list[dict]) -> str:
         kinds[kind][c.split(": ", 1)[1] if kind != "other" else c] += n
     out = [
         "<h3>Collisions by body pair</h3>",
+        _counts("kind of body hit", _bodies_hit(records)),
         _counts("follower body / kind of body hit", _collision_kinds(records)),
-        _counts("pair (by name)", kinds["collision"]),
         "<h3>Divergences by cause</h3>",
         _counts("cause", kinds["divergence"]),
         "<h3>Other categories</h3>",
         _counts("category", kinds["other"]),
     ]
     return "\n".join(out)
+
+
+def _bodies_hit(records: list[dict]) -> Counter:
+    """Scenes with a collision against each kind of body (an obstacle's shape kind, the
+    leader, the follower itself)."""
+    out: Counter = Counter()
+    for r in records:
+        out.update({kind.split(" / ", 1)[1] for kind in _collision_kinds([r])})
+    return out
 
 
 def _collision_kinds(records: list[dict]) -> Counter:
