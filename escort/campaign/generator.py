@@ -197,16 +197,18 @@ def _plan(parts: Parts, layout: Layout, env: Envelope, duration: float) -> Plan:
 
 
 def _reason(exc: ScenarioError) -> str:
-    """A short category of escort's own refusal of a draw."""
+    """A short category of escort's own refusal of a draw, by the field it names."""
     text = str(exc)
-    for key, reason in (
-        ("start in contact", "escort: start in contact"),
-        ("outside the joint limits", "escort: start outside limits"),
-        ("IK", "escort: leader IK"),
-        ("out of reach", "escort: leader IK"),
-        ("jump", "escort: leader IK"),
+    if "start in contact" in text:
+        return "escort: start in contact"
+    if "outside the joint limits" in text:
+        return "escort: start outside limits"
+    for where, reason in (
+        ("leader.trajectory", "escort: leader IK along the trajectory"),
+        ("leader.initial", "escort: leader start IK"),
+        ("follower.initial", "escort: follower start IK"),
     ):
-        if key in text:
+        if f": {where}" in text:
             return reason
     return "escort: other"
 
