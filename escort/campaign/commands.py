@@ -9,15 +9,19 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 
 from escort.errors import UsageError
 
+if TYPE_CHECKING:
+    from escort.campaign.spec import Campaign
+
 __all__ = ["add_parser"]
 
 
-def _campaign(args: argparse.Namespace):
+def _campaign(args: argparse.Namespace) -> Campaign:
     from escort.campaign.spec import resolve_campaign
 
     return resolve_campaign(args.family, n=args.n, seed=args.seed, duration=args.duration)
@@ -101,7 +105,7 @@ def _common(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """The ``campaign`` command and its subcommands, on escort's subparsers ``sub``."""
     campaign = sub.add_parser(
         "campaign",
@@ -129,4 +133,9 @@ def add_parser(sub) -> None:
     gen = inner.add_parser("generate", help=cmd_generate.__doc__, description=cmd_generate.__doc__)
     _common(gen, "directory for the scenario files")
     gen.set_defaults(handler=cmd_generate)
-    campaign.set_defaults(handler=lambda args, console: campaign.print_help() or 0)
+
+    def show_help(args: argparse.Namespace, console: Console) -> int:
+        campaign.print_help()
+        return 0
+
+    campaign.set_defaults(handler=show_help)

@@ -10,7 +10,7 @@ collision or a divergence inside the envelope is the controller's failure, not p
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -44,9 +44,9 @@ MotionKind = Literal[
 ]
 Target = Literal["segment", "reference", "link"]
 
-SHAPE_KINDS: tuple[str, ...] = ShapeKind.__args__
-MOTION_KINDS: tuple[str, ...] = MotionKind.__args__
-TARGETS: tuple[str, ...] = Target.__args__
+SHAPE_KINDS: tuple[ShapeKind, ...] = get_args(ShapeKind)
+MOTION_KINDS: tuple[MotionKind, ...] = get_args(MotionKind)
+TARGETS: tuple[Target, ...] = get_args(Target)
 
 #: [low, high] (a TOML array of two numbers).
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]

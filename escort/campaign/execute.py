@@ -27,16 +27,21 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from escort import __version__
+from escort.campaign.envelope import Envelope
 from escort.campaign.generator import GeneratedScene, generate_scene, scene_stem
 from escort.campaign.spec import Campaign
 from escort.campaign.store import CampaignStore
 from escort.campaign.worker import SceneTask, run_scene
 from escort.errors import EscortError
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 __all__ = ["CampaignRun", "executor", "run_campaign"]
 
@@ -54,10 +59,28 @@ class CampaignRun:
     page: Path
 
 
+Item = TypeVar("Item")
+Out = TypeVar("Out")
+
+
+class Executor(Protocol):
+    """Where a campaign's tasks run."""
+
+    def map_unordered(
+        self, fn: Callable[[Item], Out], items: Iterable[Item]
+    ) -> Iterator[tuple[Item, Out | BaseException]]:
+        """``(item, fn(item))`` for every item, in the order they finish; an exception that
+        killed the task's worker in place of its result (a task's own exceptions are its
+        business: campaign tasks return records)."""
+        ...
+
+
 class _Serial:
     """Tasks one after another in this process."""
 
-    def map_unordered(self, fn: Callable, items: Iterable) -> Iterator:
+    def map_unordered(
+        self, fn: Callable[[Item], Out], items: Iterable[Item]
+    ) -> Iterator[tuple[Item, Out | BaseException]]:
         for item in items:
             yield item, fn(item)
 
@@ -65,13 +88,14 @@ class _Serial:
 class _Dask:
     """Tasks on a ``distributed`` client, yielded as they finish."""
 
-    def __init__(self, client) -> None:
+    def __init__(self, client: Client) -> None:
         self.client = client
 
-    def map_unordered(self, fn: Callable, items: Iterable) -> Iterator:
+    def map_unordered(
+        self, fn: Callable[[Item], Out], items: Iterable[Item]
+    ) -> Iterator[tuple[Item, Out | BaseException]]:
         from distributed import as_completed
 
-        items = list(items)
         futures = {self.client.submit(fn, item, pure=False, retries=0): item for item in items}
         try:
             for future in as_completed(futures):
@@ -86,7 +110,9 @@ class _Dask:
 
 
 @contextlib.contextmanager
-def executor(scheduler: str | None = None, workers: int | None = None, serial: bool = False):
+def executor(
+    scheduler: str | None = None, workers: int | None = None, serial: bool = False
+) -> Iterator[Executor]:
     """The executor of the module docstring, torn down on exit."""
     if serial:
         yield _Serial()
@@ -112,7 +138,11 @@ def executor(scheduler: str | None = None, workers: int | None = None, serial: b
         yield _Dask(client)
 
 
-def _generate(job: tuple) -> GeneratedScene | str:
+#: A generation task: (envelope, family, seed, scene index, duration [s]).
+GenerationJob = tuple[Envelope, str, int, int, float]
+
+
+def _generate(job: GenerationJob) -> GeneratedScene | str:
     """A generation task: the scene, or why the envelope had no draw for it."""
     envelope, family, seed, index, duration = job
     try:
@@ -133,12 +163,12 @@ def _progress(console: Console, quiet: bool) -> Progress:
     )
 
 
-def _generation(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+def _generation(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
     """Phase 1: the scenes the directory does not hold yet."""
     missing = [i for i in range(campaign.n) if not store.has_scene(scene_stem(i))]
     task = progress.add_task("generating", total=len(missing), failed=0, collisions="-")
     failed = 0
-    jobs = [
+    jobs: list[GenerationJob] = [
         (campaign.envelope, campaign.family, campaign.seed, i, campaign.duration) for i in missing
     ]
     for job, scene in ex.map_unordered(_generate, jobs):
@@ -159,14 +189,14 @@ def _generation(store: CampaignStore, campaign: Campaign, ex, progress: Progress
     return len(missing)
 
 
-def _tally(record: dict, counts: dict) -> None:
+def _tally(record: dict[str, Any], counts: dict[str, int]) -> None:
     if record["status"] != "ok":
         counts["failed"] += 1
     if record["status"] == "collision":
         counts["collisions"] += 1
 
 
-def _crash_record(task: SceneTask, exc: BaseException) -> dict:
+def _crash_record(task: SceneTask, exc: BaseException) -> dict[str, Any]:
     return {
         "stem": task.stem,
         "params": task.params,
@@ -176,26 +206,29 @@ def _crash_record(task: SceneTask, exc: BaseException) -> dict:
     }
 
 
-def _runs(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+def _runs(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
     """Phase 2: every scene without a record, streamed into results/."""
     stems = [scene_stem(i) for i in range(campaign.n)]
     todo = [s for s in stems if store.has_scene(s) and not store.has_result(s)]
     counts = {"failed": 0, "collisions": 0}
-    for record in store.records():
-        _tally(record, counts)
-    task = progress.add_task("running", total=len(todo), **counts)
+    for finished in store.records():
+        _tally(finished, counts)
+    task = progress.add_task(
+        "running", total=len(todo), failed=counts["failed"], collisions=counts["collisions"]
+    )
     tasks = []
     for stem in todo:
         text, extra, params = store.read_scene(stem)
         tasks.append(
             SceneTask(stem, text, extra, params, campaign.timeout_s, "never", str(store.runs))
         )
-    for scene_task, record in ex.map_unordered(run_scene, tasks):
-        if isinstance(record, BaseException):
-            record = _crash_record(scene_task, record)
+    for scene_task, returned in ex.map_unordered(run_scene, tasks):
+        record = (
+            _crash_record(scene_task, returned) if isinstance(returned, BaseException) else returned
+        )
         store.write_result(record)
         _tally(record, counts)
-        progress.update(task, advance=1, **counts)
+        progress.update(task, advance=1, failed=counts["failed"], collisions=counts["collisions"])
     return len(todo)
 
 
@@ -203,7 +236,7 @@ def _runs(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> i
 KEPT_STATUSES = ("collision", "diverged", "lost control")
 
 
-def _keep_worst(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+def _keep_worst(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
     """Phase 3: run directories of the worst scenes (escort.campaign.results.worst) and of
     a few failures per class; what workers that cannot see the directory do not write is
     run here."""

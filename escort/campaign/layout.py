@@ -13,18 +13,29 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from escort.campaign.envelope import Envelope
-from escort.control.objective import LookAt, Mirror, Offset
-from escort.control.trajectory import Circle, Lissajous, Orientation, WaypointTrajectory
+from escort.control.objective import LookAt, Mirror, Objective, Offset
+from escort.control.trajectory import (
+    Circle,
+    Lissajous,
+    Orientation,
+    Trajectory,
+    WaypointTrajectory,
+)
 from escort.robots import ROBOTS
 from escort.robots.model import Robot
 from escort.spatial import frame_with_z, quaternions_from_matrices, rot_z, rpy, rpy_matrix
 
-__all__ = ["PLAN_RATE_HZ", "Layout", "Rejected", "draw_layout", "robot_model"]
+__all__ = ["PLAN_RATE_HZ", "Layout", "Rejected", "Table", "draw_layout", "robot_model"]
+
+#: A table of a scenario file, as written to TOML (string keys, TOML values).
+Table = dict[str, Any]
 
 #: Rate [Hz] at which the plan (leader tool, reference) is sampled for the checks.
 PLAN_RATE_HZ = 10.0
@@ -79,8 +90,8 @@ class Layout:
     reference; ``files``: extra files beside the scenario (a CSV trajectory), name -> text.
     """
 
-    tables: dict
-    params: dict
+    tables: dict[str, Table]
+    params: dict[str, Any]
     times: np.ndarray
     leader_poses: np.ndarray
     reference_poses: np.ndarray
@@ -89,7 +100,7 @@ class Layout:
     files: dict[str, str] = field(default_factory=dict)
 
 
-def _uniform(rng: np.random.Generator, bounds) -> float:
+def _uniform(rng: np.random.Generator, bounds: Sequence[float]) -> float:
     return float(rng.uniform(bounds[0], bounds[1]))
 
 
@@ -97,7 +108,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _base_pose(position, yaw_deg: float) -> tuple[np.ndarray, dict]:
+def _base_pose(position: Sequence[float] | np.ndarray, yaw_deg: float) -> tuple[np.ndarray, Table]:
     T = np.eye(4)
     T[:3, :3] = rot_z(math.radians(yaw_deg))
     T[:3, 3] = position
@@ -121,7 +132,9 @@ def _in_shell(name: str, base: np.ndarray, points: np.ndarray) -> bool:
     )
 
 
-def _work_point(rng, name: str, base: np.ndarray, toward: np.ndarray) -> np.ndarray:
+def _work_point(
+    rng: np.random.Generator, name: str, base: np.ndarray, toward: np.ndarray
+) -> np.ndarray:
     """A point in the leader's comfortable reach, within 70 deg of azimuth of ``toward``."""
     _, reach = _robot_facts(name)
     shoulder = _shoulder(name, base)
@@ -139,7 +152,7 @@ def _work_point(rng, name: str, base: np.ndarray, toward: np.ndarray) -> np.ndar
     return shoulder + radius * u
 
 
-def _tool_rpy(rng, shoulder: np.ndarray, point: np.ndarray) -> list[float]:
+def _tool_rpy(rng: np.random.Generator, shoulder: np.ndarray, point: np.ndarray) -> list[float]:
     """A tool orientation (rpy deg) pointing away from the shoulder, tilted down 0-75 deg,
     with a random roll about the tool axis."""
     out = point - shoulder
@@ -159,12 +172,31 @@ def _ramp_time(t: np.ndarray, ramp: float) -> np.ndarray:
     return np.where(t < ramp, early, t - ramp / 2)
 
 
-def _orientation_table(rng, base_rpy) -> dict:
+def _orientation(rng: np.random.Generator, base_rpy: list[float]) -> tuple[Table, Orientation]:
+    """A periodic trajectory's orientation table (a wobble about ``base_rpy`` [deg]) and
+    the :class:`Orientation` it reads as."""
     wobble = [float(rng.uniform(0.0, 15.0)) for _ in range(3)]
-    return {"rpy_deg": base_rpy, "wobble_deg": wobble, "wobble_hz": float(rng.uniform(0.0, 0.2))}
+    hz = float(rng.uniform(0.0, 0.2))
+    table = {"rpy_deg": base_rpy, "wobble_deg": wobble, "wobble_hz": hz}
+    return table, Orientation(base_rpy, wobble, hz)
 
 
-def _waypoints(rng, center, rpy_deg, size, duration, speed):
+#: A trajectory kind's draw: (rng, center [m], rpy [deg], size [m], duration [s], speed
+#: [m/s]) -> (its ``[leader.trajectory]`` table, the trajectory it reads as).
+TrajectoryDraw = Callable[
+    [np.random.Generator, np.ndarray, list[float], float, float, float],
+    tuple[Table, Trajectory],
+]
+
+
+def _waypoints(
+    rng: np.random.Generator,
+    center: np.ndarray,
+    rpy_deg: list[float],
+    size: float,
+    duration: float,
+    speed: float,
+) -> tuple[Table, Trajectory]:
     """3-5 waypoints about ``center`` spread over 0.9 of the run, the path shrunk about its
     centre where a minimum-jerk segment (peak speed 1.875 d / T) would exceed ``speed``."""
     n = int(rng.integers(3, 6))
@@ -175,72 +207,73 @@ def _waypoints(rng, center, rpy_deg, size, duration, speed):
     scale = min(1.0, speed * dt / (1.875 * max(longest, 1e-9)))
     points = center + scale * offsets
     rpys = [[float(r + rng.uniform(-15.0, 15.0)) for r in rpy_deg] for _ in points]
-    table = {
-        "kind": "waypoints",
-        "times": [float(t) for t in times],
-        "positions": [[float(x) for x in p] for p in points],
-        "rpy_deg": rpys,
-    }
-    return table, WaypointTrajectory(table["times"], table["positions"], rpys)
+    time_list = [float(t) for t in times]
+    positions = [[float(x) for x in p] for p in points]
+    table = {"kind": "waypoints", "times": time_list, "positions": positions, "rpy_deg": rpys}
+    return table, WaypointTrajectory(time_list, positions, rpys)
 
 
-def _circle(rng, center, rpy_deg, size, duration, speed):
+def _circle(
+    rng: np.random.Generator,
+    center: np.ndarray,
+    rpy_deg: list[float],
+    size: float,
+    duration: float,
+    speed: float,
+) -> tuple[Table, Trajectory]:
     radius = float(rng.uniform(0.03, size))
     period = max(2 * math.pi * radius / speed, float(rng.uniform(2.0, 10.0)))
-    normal = _unit(rng.normal(size=3))
-    orientation = _orientation_table(rng, rpy_deg)
+    normal = [float(x) for x in _unit(rng.normal(size=3))]
+    orientation, reads_as = _orientation(rng, rpy_deg)
+    middle = [float(x) for x in center]
+    start = float(rng.uniform(-180.0, 180.0))
     table = {
         "kind": "circle",
-        "center": [float(x) for x in center],
+        "center": middle,
         "radius": radius,
         "period": period,
-        "normal": [float(x) for x in normal],
-        "start_angle_deg": float(rng.uniform(-180.0, 180.0)),
+        "normal": normal,
+        "start_angle_deg": start,
         "orientation": orientation,
         "ramp": 1.0,
     }
-    traj = Circle(
-        table["center"],
-        radius,
-        period,
-        table["normal"],
-        table["start_angle_deg"],
-        Orientation(**orientation),
-        1.0,
-    )
-    return table, traj
+    return table, Circle(middle, radius, period, normal, start, reads_as, 1.0)
 
 
-def _lissajous(rng, center, rpy_deg, size, duration, speed):
+def _lissajous(
+    rng: np.random.Generator,
+    center: np.ndarray,
+    rpy_deg: list[float],
+    size: float,
+    duration: float,
+    speed: float,
+) -> tuple[Table, Trajectory]:
     amplitude = rng.uniform(0.0, size, 3)
     frequency = rng.uniform(0.05, 0.4, 3)
     peak = float(np.linalg.norm(2 * math.pi * frequency * amplitude))
     if peak > speed:
         amplitude *= speed / peak
-    orientation = _orientation_table(rng, rpy_deg)
+    orientation, reads_as = _orientation(rng, rpy_deg)
+    middle = [float(x) for x in center]
+    amplitudes = [float(x) for x in amplitude]
+    frequencies = [float(x) for x in frequency]
+    phases = [float(x) for x in rng.uniform(-180.0, 180.0, 3)]
     table = {
         "kind": "lissajous",
-        "center": [float(x) for x in center],
-        "amplitude": [float(x) for x in amplitude],
-        "frequency_hz": [float(x) for x in frequency],
-        "phase_deg": [float(x) for x in rng.uniform(-180.0, 180.0, 3)],
+        "center": middle,
+        "amplitude": amplitudes,
+        "frequency_hz": frequencies,
+        "phase_deg": phases,
         "orientation": orientation,
         "ramp": 1.0,
     }
-    traj = Lissajous(
-        table["center"],
-        table["amplitude"],
-        table["frequency_hz"],
-        table["phase_deg"],
-        Orientation(**orientation),
-        1.0,
-    )
-    return table, traj
+    return table, Lissajous(middle, amplitudes, frequencies, phases, reads_as, 1.0)
 
 
-class _Sampled:
-    """A trajectory given by samples (what a CSV file holds): linear between them."""
+class _Sampled(Trajectory):
+    """A trajectory given by samples (what a CSV file holds): the sample at or after t."""
 
+    kind = "csv"
     space = "task"
 
     def __init__(self, times: np.ndarray, poses: np.ndarray) -> None:
@@ -251,7 +284,15 @@ class _Sampled:
         return self.poses[k]
 
 
-def _csv(rng, center, rpy_deg, size, duration, speed, name):
+def _csv(
+    rng: np.random.Generator,
+    center: np.ndarray,
+    rpy_deg: list[float],
+    size: float,
+    duration: float,
+    speed: float,
+    name: str,
+) -> tuple[Table, Trajectory, str]:
     """A recorded-session CSV (t, x, y, z, qx, qy, qz, qw at 50 Hz): two sines per axis
     through a C2 ramp from rest, the orientation wobbling about ``rpy_deg``."""
     t = np.arange(0.0, duration + 1e-9, 0.02)
@@ -285,7 +326,13 @@ def _csv(rng, center, rpy_deg, size, duration, speed, name):
     return {"kind": "csv", "path": name}, _Sampled(t, poses), "\n".join(rows) + "\n"
 
 
-def _objective(rng, kind, leader_T0, follower_base, leader_base):
+def _objective(
+    rng: np.random.Generator,
+    kind: str,
+    leader_T0: np.ndarray,
+    follower_base: np.ndarray,
+    leader_base: np.ndarray,
+) -> tuple[Table, Objective]:
     """(table, Objective) of an objective ``kind``: the camera 0.3-0.8 m from the tool."""
     if kind == "mirror":
         offset = {
@@ -321,9 +368,9 @@ def _objective(rng, kind, leader_T0, follower_base, leader_base):
     return {"kind": "offset", "offset": offset}, Offset(T)
 
 
-def _avoidance(rng, env: Envelope) -> dict:
+def _avoidance(rng: np.random.Generator, env: Envelope) -> Table:
     field_kind = str(rng.choice(env.fields))
-    table: dict = {"field": field_kind}
+    table: Table = {"field": field_kind}
     if field_kind == "distance":
         table["eta"] = float(math.exp(rng.uniform(math.log(0.01), math.log(0.05))))
     else:
@@ -339,14 +386,18 @@ def _avoidance(rng, env: Envelope) -> dict:
     return table
 
 
-def _robot_table(name, base_table, branch, limits) -> dict:
-    table = {"robot": name, "base": base_table, "initial": {"branch": branch}}
+def _robot_table(name: str, base_table: Table, branch: str, limits: np.ndarray | None) -> Table:
+    table: Table = {"robot": name, "base": base_table, "initial": {"branch": branch}}
     if limits is not None:
         table["torque_limits"] = [float(x) for x in limits]
     return table
 
 
-_TRAJECTORIES = {"waypoints": _waypoints, "circle": _circle, "lissajous": _lissajous}
+_TRAJECTORIES: dict[str, TrajectoryDraw] = {
+    "waypoints": _waypoints,
+    "circle": _circle,
+    "lissajous": _lissajous,
+}
 
 
 def draw_layout(rng: np.random.Generator, env: Envelope, duration: float, stem: str) -> Layout:
@@ -367,7 +418,8 @@ def draw_layout(rng: np.random.Generator, env: Envelope, duration: float, stem: 
     _, reach = _robot_facts(leader_name)
     size = float(rng.uniform(0.05, 0.2)) * reach / 1.77 + 0.03
     kind = str(rng.choice(env.trajectories))
-    files = {}
+    files: dict[str, str] = {}
+    trajectory: Trajectory
     if kind == "csv":
         name = f"{stem}.csv"
         table, trajectory, text = _csv(
@@ -419,7 +471,7 @@ def draw_layout(rng: np.random.Generator, env: Envelope, duration: float, stem: 
     return Layout(tables, params, times, leader_poses, reference_poses, follower, leader, files)
 
 
-def _controller(rng) -> dict:
+def _controller(rng: np.random.Generator) -> Table:
     """The follower's task-space law with the thesis's gains (kp 64-100, critically damped)."""
     kp = float(rng.uniform(64.0, 100.0))
     kd = 2.0 * math.sqrt(kp)

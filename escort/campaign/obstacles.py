@@ -14,13 +14,16 @@ follower's fixed capsules, and (feasible) static ones clear of the planned refer
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from escort.campaign.envelope import Envelope
-from escort.campaign.layout import Rejected
+from escort.campaign.layout import Rejected, Table
 from escort.geometry import Obstacle
+from escort.geometry.motion import Motion
 from escort.geometry.tables import motion_from_table, shape_from_table
 from escort.robots.model import Robot
 from escort.sensing.judge import ClearanceJudge, fixed_capsules
@@ -69,19 +72,21 @@ def base_capsules(robot: Robot) -> np.ndarray:
     return fixed_capsules(robot) | (robot.capsule_support.sum(axis=1) <= 1)
 
 
-def _vec(v) -> list[float]:
+def _vec(v: Sequence[float] | np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
 
-def _rotation_deg(rng) -> list[float]:
+def _rotation_deg(rng: np.random.Generator) -> list[float]:
     """A random rotation as a rotation vector in degrees (shape tables' ``rotation_deg``)."""
     axis = rng.normal(size=3)
     return _vec(axis / np.linalg.norm(axis) * rng.uniform(0.0, 180.0))
 
 
-def _primitive(rng, kind: str, r: float, center=None) -> dict:
+def _primitive(
+    rng: np.random.Generator, kind: str, r: float, center: np.ndarray | None = None
+) -> Table:
     """A primitive shape table of bounding radius about ``r`` [m]."""
-    c = {} if center is None else {"center": _vec(center)}
+    c: Table = {} if center is None else {"center": _vec(center)}
     if kind == "sphere":
         return {"kind": "sphere", **c, "radius": r}
     if kind == "box":
@@ -122,7 +127,7 @@ def _primitive(rng, kind: str, r: float, center=None) -> dict:
 _PRIMITIVES = ("sphere", "box", "ellipsoid", "cylinder", "capsule", "superellipsoid")
 
 
-def _shape(rng, kind: str, r: float) -> dict:
+def _shape(rng: np.random.Generator, kind: str, r: float) -> Table:
     """A bounded shape table of kind ``kind`` (a primitive, a union or an intersection)."""
     if kind == "union":
         n = int(rng.integers(2, 4))
@@ -147,7 +152,7 @@ def _shape(rng, kind: str, r: float) -> dict:
 # ---- motions --------------------------------------------------------------------------------
 
 
-def _anchor(table: dict, shift: np.ndarray) -> dict:
+def _anchor(table: Table, shift: np.ndarray) -> Table:
     """The motion table translated by ``shift`` [m] (its position, centre, pivot or points)."""
     out = dict(table)
     for key in ("position", "center", "pivot"):
@@ -158,7 +163,9 @@ def _anchor(table: dict, shift: np.ndarray) -> dict:
     return out
 
 
-def _motion(rng, kind: str, speed: float, radius: float, duration: float) -> dict:
+def _motion(
+    rng: np.random.Generator, kind: str, speed: float, radius: float, duration: float
+) -> Table:
     """A motion table about the origin whose frame origin moves at about ``speed`` [m/s]
     (rotations counted at the shape's bounding ``radius`` [m])."""
     u = rng.normal(size=3)
@@ -221,7 +228,7 @@ def _motion(rng, kind: str, speed: float, radius: float, duration: float) -> dic
     raise ValueError(f"no motion {kind!r}")
 
 
-def _peak_speed(motion, radius: float, duration: float) -> float:
+def _peak_speed(motion: Motion, radius: float, duration: float) -> float:
     """Largest speed [m/s] of a point within ``radius`` [m] of the frame origin over the run."""
     best = 0.0
     for t in np.arange(0.0, duration + 1e-9, 0.01):
@@ -230,7 +237,13 @@ def _peak_speed(motion, radius: float, duration: float) -> float:
     return best
 
 
-def _scaled_waypoints(table: dict, motion_factory, speed: float, radius: float, duration: float):
+def _scaled_waypoints(
+    table: Table,
+    motion_factory: Callable[[Table], Motion],
+    speed: float,
+    radius: float,
+    duration: float,
+) -> Table:
     """Waypoints scaled about their first point so that the peak speed is ``speed``."""
     peak = _peak_speed(motion_factory(table), radius, duration)
     if peak <= 0:
@@ -243,7 +256,7 @@ def _scaled_waypoints(table: dict, motion_factory, speed: float, radius: float, 
 # ---- targets -----------------------------------------------------------------------------
 
 
-def _target(rng, plan: Plan, which: str, k: int) -> np.ndarray:
+def _target(rng: np.random.Generator, plan: Plan, which: str, k: int) -> np.ndarray:
     """The point [m] an aimed obstacle passes through at plan sample ``k``."""
     if which == "reference":
         return plan.reference[k]
@@ -312,7 +325,7 @@ def _scene_points(plan: Plan) -> np.ndarray:
     return np.concatenate(pts)
 
 
-def _surface(rng, kind: str, plan: Plan) -> tuple[dict, list[str]]:
+def _surface(rng: np.random.Generator, kind: str, plan: Plan) -> tuple[Table, list[str]]:
     """(shape table, ignored follower capsules) of a floor, ceiling or wall."""
     if kind == "floor":
         caps = plan.follower.capsules(plan.q0)
@@ -334,7 +347,7 @@ def _surface(rng, kind: str, plan: Plan) -> tuple[dict, list[str]]:
 # ---- stress structures ---------------------------------------------------------------------
 
 
-def _trap(rng, plan: Plan, k: int) -> tuple[dict, dict]:
+def _trap(rng: np.random.Generator, plan: Plan, k: int) -> tuple[Table, Table]:
     """A U of three thin boxes about the reference at sample k, open towards the follower."""
     p = plan.reference[k]
     out = p - plan.follower.capsules(plan.q0)[0, 0]
@@ -363,7 +376,7 @@ def _trap(rng, plan: Plan, k: int) -> tuple[dict, dict]:
     return {"kind": "union", "shapes": boxes}, motion
 
 
-def _passage(rng, plan: Plan, k: int) -> tuple[dict, dict]:
+def _passage(rng: np.random.Generator, plan: Plan, k: int) -> tuple[Table, Table]:
     """Two boxes across the reference path at sample k leaving a slit 1.2-3 tool widths."""
     p = plan.reference[k]
     j = min(k + 1, len(plan.reference) - 1)
@@ -388,9 +401,13 @@ def _rotvec(R: np.ndarray) -> np.ndarray:
 # ---- one obstacle ------------------------------------------------------------------------
 
 
-def _candidate(rng, env: Envelope, plan: Plan, kind: str, vmax: float):
-    """One candidate obstacle: (table, speed, aim, motion kind), not yet checked."""
-    radius = float(rng.uniform(*env.obstacle_radius_m))
+def _candidate(
+    rng: np.random.Generator, env: Envelope, plan: Plan, kind: str, vmax: float
+) -> tuple[Table, float, str, str]:
+    """One candidate obstacle, not yet checked: (its ``[[obstacles]]`` table without the
+    name, its peak speed [m/s], what it is aimed at or "none", its motion kind)."""
+    low, high = env.obstacle_radius_m
+    radius = float(rng.uniform(low, high))
     shape = _shape(rng, kind, radius)
     bound = float(shape_from_table(shape, "shape").bounding_sphere()[1])
     motion_kind = str(rng.choice(env.motions))
@@ -413,17 +430,23 @@ def _candidate(rng, env: Envelope, plan: Plan, kind: str, vmax: float):
         target = plan.reference[k] + rng.normal(size=3) * 0.4
     at = motion_from_table(table, "motion").state(float(plan.times[k])).x
     table = _anchor(table, target - at)
-    return {"shape": shape, "motion": table}, speed, aim, motion_kind, bound
+    return {"shape": shape, "motion": table}, speed, aim, motion_kind
 
 
-def draw_obstacles(rng: np.random.Generator, env: Envelope, plan: Plan) -> tuple[list[dict], dict]:
+def draw_obstacles(
+    rng: np.random.Generator, env: Envelope, plan: Plan
+) -> tuple[list[Table], dict[str, Any]]:
     """The scene's ``[[obstacles]]`` tables and their parameters for the results table."""
     n = int(rng.integers(env.obstacles[0], env.obstacles[1] + 1))
     vmax = env.max_speed_mps
     if env.braking:
         room = plan.sensing_range - env.braking_margin_m
         vmax = min(vmax, math.sqrt(max(2 * plan.escape_acceleration * room, 0.0)))
-    out, kinds, motions, aims, speeds = [], [], [], [], []
+    out: list[Table] = []
+    kinds: list[str] = []
+    motions: list[str] = []
+    aims: list[str] = []
+    speeds: list[float] = []
     surfaces_left = {"floor": 1, "ceiling": 1, "wall": 3}
     for i in range(n):
         kind = str(rng.choice(env.shapes))
@@ -456,8 +479,16 @@ def draw_obstacles(rng: np.random.Generator, env: Envelope, plan: Plan) -> tuple
     return out, params
 
 
-def _one(rng, env, plan, kind, vmax, surfaces_left):
-    """One checked obstacle: (table, speed, aim, motion kind, shape kind)."""
+def _one(
+    rng: np.random.Generator,
+    env: Envelope,
+    plan: Plan,
+    kind: str,
+    vmax: float,
+    surfaces_left: dict[str, int],
+) -> tuple[Table, float, str, str, str]:
+    """One checked obstacle: (table, speed [m/s], aim, motion kind, shape kind); a floor,
+    ceiling or wall only while ``surfaces_left`` has one of its kind (it counts them)."""
     if kind in surfaces_left:
         if surfaces_left[kind] <= 0:
             kind = "sphere"  # at most one floor and ceiling, three walls
@@ -467,9 +498,9 @@ def _one(rng, env, plan, kind, vmax, surfaces_left):
             idx = [plan.follower.capsule_names.index(c) for c in ignore]
             _check(env, plan, obstacle, 0.0, idx)
             surfaces_left[kind] -= 1
-            table = {"shape": shape} | ({"ignore": ignore} if ignore else {})
-            return table, 0.0, "none", "static", kind
-    table, speed, aim, motion_kind, _ = _candidate(rng, env, plan, kind, vmax)
+            surface: Table = {"shape": shape} | ({"ignore": ignore} if ignore else {})
+            return surface, 0.0, "none", "static", kind
+    table, speed, aim, motion_kind = _candidate(rng, env, plan, kind, vmax)
     obstacle = Obstacle(
         shape_from_table(table["shape"], "shape"), motion_from_table(table["motion"], "motion")
     )
@@ -477,9 +508,9 @@ def _one(rng, env, plan, kind, vmax, surfaces_left):
     return table, speed, aim, motion_kind, kind
 
 
-def _stress(rng, env: Envelope, plan: Plan) -> list[dict]:
+def _stress(rng: np.random.Generator, env: Envelope, plan: Plan) -> list[Table]:
     """The stress family's structures: a reference inside an obstacle, a U trap, a slit."""
-    out = []
+    out: list[tuple[str, Table, Table]] = []
     k = int(rng.integers(len(plan.times) // 3, len(plan.times) - 1))
     if rng.uniform() < env.reference_inside:
         shape = _primitive(
@@ -492,7 +523,7 @@ def _stress(rng, env: Envelope, plan: Plan) -> list[dict]:
         out.append(("U trap", *_trap(rng, plan, k)))
     if rng.uniform() < env.passage:
         out.append(("narrow passage", *_passage(rng, plan, k)))
-    kept = []
+    kept: list[Table] = []
     for name, shape, motion in out:
         obstacle = Obstacle(shape_from_table(shape, "shape"), motion_from_table(motion, "motion"))
         try:

@@ -23,11 +23,16 @@ logged, and returns the small record a campaign keeps per scene (docs/campaign.m
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import coal
 import numpy as np
 
 from escort.sensing.judge import place_capsule
+
+if TYPE_CHECKING:
+    from escort.sim.runner import Result
 
 __all__ = ["LIMIT_SLACK", "SPEED_SLACK", "TRACKING_LOST", "outcome"]
 
@@ -56,7 +61,11 @@ def _pair_names(scene: dict, rows: int) -> tuple[list[str], list[str]]:
     return row_names, columns
 
 
-def _judged_contacts(log: dict, scene: dict) -> dict:
+#: Contacts of one body pair: (first time [s], steps in contact, deepest clearance [m]).
+Contact = tuple[float, int, float]
+
+
+def _judged_contacts(log: dict[str, np.ndarray], scene: dict[str, Any]) -> dict[str, Contact]:
     """Contacts of the judged pairs: {pair name: (first time [s], steps, deepest [m])}."""
     clearance = []
     if "clearance" in log:
@@ -79,7 +88,9 @@ def _judged_contacts(log: dict, scene: dict) -> dict:
     return out
 
 
-def _self_contacts(log: dict, scene: dict, pairs) -> dict:
+def _self_contacts(
+    log: dict[str, np.ndarray], scene: dict[str, Any], pairs: Sequence[tuple[int, int]]
+) -> dict[str, Contact]:
     """Contacts between the follower's non-adjacent capsules (the judge does not measure
     them): {pair name: (first time [s], steps, deepest [m])}, by coal on the logged capsules."""
     caps = log["follower_capsules"]
@@ -155,7 +166,13 @@ def _limits(log: dict, scene: dict, rated: np.ndarray | None) -> tuple[float, fl
     return excess, over
 
 
-def outcome(result, *, self_pairs, rated_speed, repulsion_cap) -> dict:
+def outcome(
+    result: Result,
+    *,
+    self_pairs: Sequence[tuple[int, int]],
+    rated_speed: np.ndarray | None,
+    repulsion_cap: float | None,
+) -> dict[str, Any]:
     """The record of a run (module docstring) from its :class:`~escort.sim.runner.Result`
     logged at every step; ``self_pairs`` the follower's non-adjacent capsule pairs,
     ``rated_speed`` its rated joint speeds [rad/s] (or None), ``repulsion_cap`` the

@@ -20,7 +20,9 @@ import itertools
 import json
 import math
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +30,12 @@ from escort import run_dir as files
 from escort.campaign.intervals import clopper_pearson, wilson
 from escort.campaign.results import FAILED_STATUSES, failure_classes, worst, write_tables
 from escort.campaign.store import CampaignStore
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+#: A campaign's record of one scene (escort.campaign.worker), as read from results/.
+Record = dict[str, Any]
 
 __all__ = ["export", "rate_rows", "rates_markdown", "write_page"]
 
@@ -43,11 +51,11 @@ img { max-width: 100%; }
 """
 
 
-def _esc(x) -> str:
+def _esc(x: object) -> str:
     return html.escape(str(x))
 
 
-def _table(header: list[str], rows: list[list], left: int = 1) -> str:
+def _table(header: list[str], rows: list[list[Any]], left: int = 1) -> str:
     head = "".join(f"<th>{_esc(h)}</th>" for h in header)
     body = []
     for row in rows:
@@ -103,7 +111,7 @@ def rate_rows(records: list[dict]) -> list[tuple[str, int, int, int, int, int]]:
     ]
 
 
-def _figure(plot) -> str:
+def _figure(plot: Callable[[Figure], None]) -> str:
     """An inline PNG <img> of a matplotlib figure drawn by ``plot(fig)``."""
     import matplotlib
 
@@ -134,10 +142,13 @@ def _values(records: list[dict], key: str) -> np.ndarray:
     return np.array(out)
 
 
-def _histogram(records, key, xlabel, log=False, split=None):
-    """A histogram figure of a summary field, one series per value of params[split]."""
+def _histogram(
+    records: list[Record], key: str, xlabel: str, log: bool = False, split: str | None = None
+) -> str:
+    """A histogram figure of a summary field, one series per value of params[split] (or of
+    the status, for ``split="status"``)."""
 
-    def plot(fig):
+    def plot(fig: Figure) -> None:
         ax = fig.add_subplot()
         groups = {"all": records}
         if split:
@@ -158,7 +169,7 @@ def _histogram(records, key, xlabel, log=False, split=None):
             else np.linspace(allv.min(), allv.max() + 1e-12, 40)
         )
         for label, v in data.items():
-            ax.hist(v, bins=bins, alpha=0.6, label=f"{label} ({len(v)})")
+            ax.hist(v, bins=bins.tolist(), alpha=0.6, label=f"{label} ({len(v)})")
         if log:
             ax.set_xscale("log")
         ax.set_xlabel(xlabel)
@@ -168,10 +179,10 @@ def _histogram(records, key, xlabel, log=False, split=None):
     return _figure(plot)
 
 
-def _speed_figure(records):
+def _speed_figure(records: list[Record]) -> str:
     """Collision rate by the scene's fastest obstacle speed (bins of 0.25 m/s)."""
 
-    def plot(fig):
+    def plot(fig: Figure) -> None:
         ax = fig.add_subplot()
         speeds = np.array([r["params"].get("max_obstacle_speed_mps", 0.0) for r in records])
         hit = np.array([_is_collision(r) for r in records])
@@ -194,7 +205,7 @@ def _speed_figure(records):
     return _figure(plot)
 
 
-def _highest_safe_speed(records) -> str:
+def _highest_safe_speed(records: list[Record]) -> str:
     speeds = sorted({round(r["params"].get("max_obstacle_speed_mps", 0.0), 2) for r in records})
     hit = [r["params"].get("max_obstacle_speed_mps", 0.0) for r in records if _is_collision(r)]
     first_hit = min(hit, default=math.inf)
@@ -204,7 +215,7 @@ def _highest_safe_speed(records) -> str:
     return f"{max(safe):.2f} m/s (every scene whose fastest obstacle was slower had no collision)"
 
 
-def _counts(header: str, counts: Counter) -> str:
+def _counts(header: str, counts: Counter[str]) -> str:
     if not counts:
         return "<p>None.</p>"
     return _table([header, "scenes"], [[_esc(k), v] for k, v in counts.most_common(40)])
@@ -232,19 +243,19 @@ def _categories(records: list[dict]) -> str:
     return "\n".join(out)
 
 
-def _bodies_hit(records: list[dict]) -> Counter:
+def _bodies_hit(records: list[dict]) -> Counter[str]:
     """Scenes with a collision against each kind of body (an obstacle's shape kind, the
     leader, the follower itself)."""
-    out: Counter = Counter()
+    out: Counter[str] = Counter()
     for r in records:
         out.update({kind.split(" / ", 1)[1] for kind in _collision_kinds([r])})
     return out
 
 
-def _collision_kinds(records: list[dict]) -> Counter:
+def _collision_kinds(records: list[dict]) -> Counter[str]:
     """Collisions by (follower capsule, kind of the other body: obstacle shape kind, leader
     link, self), one count per scene and kind."""
-    out: Counter = Counter()
+    out: Counter[str] = Counter()
     for r in records:
         out.update(
             c[len("collision: ") :] for c in failure_classes(r) if c.startswith("collision: ")
@@ -253,7 +264,7 @@ def _collision_kinds(records: list[dict]) -> Counter:
 
 
 def _generator_table(store: CampaignStore, records: list[dict]) -> str:
-    reasons: Counter = Counter()
+    reasons: Counter[str] = Counter()
     for r in records:
         raw = r.get("params", {}).get("generator_rejection_reasons")
         if raw:
@@ -272,11 +283,11 @@ def _link(store: CampaignStore, stem: str, runs: bool = True) -> str:
     return scene
 
 
-def _fmt(v, digits=4) -> str:
-    return f"{v:.{digits}g}" if isinstance(v, int | float) and v is not None else "-"
+def _fmt(v: object, digits: int = 4) -> str:
+    return f"{v:.{digits}g}" if isinstance(v, int | float) else "-"
 
 
-def _scene_rows(store, records, runs=True):
+def _scene_rows(store: CampaignStore, records: list[Record], runs: bool = True) -> list[list[str]]:
     rows = []
     for r in records:
         s = r.get("summary", {})
@@ -294,7 +305,7 @@ def _scene_rows(store, records, runs=True):
     return rows
 
 
-def _rates_section(records) -> str:
+def _rates_section(records: list[Record]) -> str:
     rows = [
         [_esc(name), n, _rate(c, n), _rate(d, n), _rate(lost, n), _rate(f, n)]
         for name, n, c, d, lost, f in rate_rows(records)
@@ -412,7 +423,7 @@ def write_page(store: CampaignStore, target: Path | None = None, runs: bool = Tr
 def rates_markdown(records: list[dict]) -> str:
     """The rates table (:func:`rate_rows`) in Markdown, for docs."""
 
-    def cell(k, n):
+    def cell(k: int, n: int) -> str:
         lo, hi = wilson(k, n)
         return f"{k} ({100 * k / n:.1f} %, {100 * lo:.1f}-{100 * hi:.1f} %)" if n else "-"
 

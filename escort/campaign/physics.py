@@ -82,9 +82,9 @@ def escape_acceleration(robot: Robot, q: np.ndarray, limits: np.ndarray) -> floa
     radius = np.inf
     for i, j in itertools.combinations(range(generators.shape[1]), 2):
         n = np.cross(generators[:, i], generators[:, j])
-        norm = np.linalg.norm(n)
-        if norm < 1e-12 * max(np.linalg.norm(generators[:, i]), 1e-300):
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-12 * max(float(np.linalg.norm(generators[:, i])), 1e-300):
             continue
         n /= norm
-        radius = min(radius, np.abs(n @ generators).sum() - abs(n @ center))
+        radius = min(radius, float(np.abs(n @ generators).sum() - abs(n @ center)))
     return max(0.0, float(radius)) if np.isfinite(radius) else 0.0

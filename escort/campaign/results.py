@@ -13,6 +13,7 @@ import csv
 import io
 import json
 import math
+from typing import Any
 
 from escort import run_dir as files
 from escort.campaign.store import CampaignStore
@@ -35,7 +36,7 @@ FAILED_STATUSES = ("collision", "diverged", "lost control", "timeout", "crashed"
 LEADING = ("stem", "status", "categories", "follower", "leader", "field", "min_clearance_m")
 
 
-def _flatten(prefix: str, value, out: dict) -> None:
+def _flatten(prefix: str, value: object, out: dict[str, Any]) -> None:
     if isinstance(value, dict):
         for k, v in value.items():
             _flatten(f"{prefix}_{k}" if prefix else k, v, out)

@@ -125,7 +125,7 @@ def resolve_campaign(
     """The campaign of a FAMILY argument (a family name or a campaign file) with the command
     line's overrides."""
     if family in FAMILIES:
-        table, envelope = _CampaignTable(family=family), FAMILIES[family]
+        table, envelope = _CampaignTable.model_validate({"family": family}), FAMILIES[family]
     elif Path(family).suffix == ".toml" or Path(family).exists():
         table, envelope = _read_file(Path(family))
     else:

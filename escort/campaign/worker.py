@@ -28,8 +28,14 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from escort.robots.model import Robot
+    from escort.sim.runner import Result
+    from escort.sim.scenario import Scenario
 
 __all__ = ["SceneTask", "decimate", "run_scene", "with_log_rate"]
 
@@ -49,7 +55,7 @@ class SceneTask:
     stem: str
     text: str
     files: dict[str, str] = field(default_factory=dict)
-    params: dict = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
     timeout_s: float = 600.0
     keep: str = "failures"
     runs_dir: str | None = None
@@ -71,7 +77,9 @@ def with_log_rate(text: str, rate_hz: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def decimate(log: dict[str, np.ndarray], dt: float, log_every: int, n_steps: int) -> dict:
+def decimate(
+    log: dict[str, np.ndarray], dt: float, log_every: int, n_steps: int
+) -> dict[str, np.ndarray]:
     """The samples of a log taken at every step that a run logging every ``log_every``-th
     step keeps (steps k with k % log_every == 0, and the last step n_steps)."""
     k = np.round(log["t"] / dt).astype(int)
@@ -79,13 +87,13 @@ def decimate(log: dict[str, np.ndarray], dt: float, log_every: int, n_steps: int
     return {key: value[keep] for key, value in log.items()}
 
 
-def _log_every(scenario) -> int:
+def _log_every(scenario: Scenario) -> int:
     rate = scenario.spec.output.log_rate_hz
     dt = scenario.spec.scenario.dt
     return 1 if rate is None else max(1, round(1.0 / (rate * dt)))
 
 
-def _as_written(result, original):
+def _as_written(result: Result, original: Scenario) -> Result:
     """The result as ``escort run`` of the original scenario writes it: its log at the
     file's rate, and the summary's two log-derived minima over those samples."""
     dt = original.spec.scenario.dt
@@ -99,7 +107,7 @@ def _as_written(result, original):
     return dataclasses.replace(result, scenario=original, log=log, summary=summary)
 
 
-def _write_run(result, target: Path) -> str:
+def _write_run(result: Result, target: Path) -> str:
     """The run directory of ``result`` (escort's contract), with its report."""
     from escort.run_dir import RunDirectory
     from escort.sim.runner import marker, write_files
@@ -117,12 +125,12 @@ def _write_run(result, target: Path) -> str:
     return str(written)
 
 
-def _rated_speed(follower) -> np.ndarray | None:
+def _rated_speed(follower: Robot) -> np.ndarray | None:
     v = np.asarray(follower.velocity_limit, float)
     return v if np.all(np.isfinite(v) & (v > 0)) else None
 
 
-def _simulate(task: SceneTask, directory: Path) -> dict:
+def _simulate(task: SceneTask, directory: Path) -> dict[str, Any]:
     """The child's work: load, simulate at every step, classify, keep the run if asked."""
     from escort.campaign.outcome import outcome
     from escort.errors import ScenarioError
@@ -156,20 +164,20 @@ def _simulate(task: SceneTask, directory: Path) -> dict:
     return record
 
 
-def _follower(scenario):
+def _follower(scenario: Scenario) -> Robot:
     from escort.sim.build import build_robot
 
     return build_robot(scenario, "follower")
 
 
-def _keep(task: SceneTask, result) -> str | None:
+def _keep(task: SceneTask, result: Result) -> str | None:
     """Write the run directory if ``runs_dir`` is visible here; its path, or None."""
     if task.runs_dir is None or not Path(task.runs_dir).is_dir():
         return None
     return _write_run(result, Path(task.runs_dir) / task.stem)
 
 
-def _jsonable(value):
+def _jsonable(value: object) -> object:
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
@@ -177,7 +185,7 @@ def _jsonable(value):
     raise TypeError(f"not JSON serializable: {type(value)}")
 
 
-def _clean(value):
+def _clean(value: object) -> object:
     """JSON without NaN or inf (they become null)."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -204,7 +212,8 @@ def _child(task: SceneTask, fd: int) -> None:
 
 def _wait(pid: int, fd: int, timeout_s: float) -> tuple[bytes, int | None, bool]:
     """Read the child's output until EOF or the deadline; (data, exit status, timed out)."""
-    chunks, deadline = [], time.monotonic() + timeout_s
+    chunks: list[bytes] = []
+    deadline = time.monotonic() + timeout_s
     while True:
         remaining = deadline - time.monotonic()
         if remaining <= 0:
@@ -221,7 +230,7 @@ def _wait(pid: int, fd: int, timeout_s: float) -> tuple[bytes, int | None, bool]
     return b"".join(chunks), status, False
 
 
-def run_scene(task: SceneTask) -> dict:
+def run_scene(task: SceneTask) -> dict[str, Any]:
     """Run one scene (module docstring): the record, with ``stem``, ``params``, ``host``
     and ``wall_s`` [s]."""
     start = time.perf_counter()
@@ -248,7 +257,9 @@ def run_scene(task: SceneTask) -> dict:
         try:
             record = json.loads(data)
         except ValueError:
-            how = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else "no record"
+            how = "no record"
+            if status is not None and os.WIFSIGNALED(status):
+                how = f"signal {os.WTERMSIG(status)}"
             record = {"status": "crashed", "categories": ["crash"], "error": f"worker child: {how}"}
     return {
         "stem": task.stem,

@@ -90,7 +90,7 @@ def convex_pieces(shape: Shape) -> list[Shape]:
         choices = [convex_pieces(member) for member in shape.shapes]
         out = []
         for combo in product(*choices):
-            flat = []
+            flat: list[Shape] = []
             for member in combo:
                 flat.extend(member.shapes if isinstance(member, Intersection) else [member])
             out.append(flat[0] if len(flat) == 1 else Intersection(*flat))
@@ -126,7 +126,9 @@ def _interior_point(shape: Shape) -> tuple[np.ndarray, float]:
     return np.asarray(c, float), float(radius + np.linalg.norm(c - center))
 
 
-def _radial_projection(shape: Shape, c: np.ndarray, directions: np.ndarray, reach: float):
+def _radial_projection(
+    shape: Shape, c: np.ndarray, directions: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Bisection along rays c + t u for the boundary: (inner, outer) points (N, 3) with
     beta(inner) <= 0 <= beta(outer), a relative 2^-60 of ``reach`` [m] apart."""
     lo = np.zeros(len(directions))
@@ -156,7 +158,9 @@ def _vertices(normals: np.ndarray, offsets: np.ndarray, interior: np.ndarray) ->
     return HalfspaceIntersection(halfspaces, interior).intersections
 
 
-def _gaps(shape, c, vertices, reach) -> tuple[np.ndarray, np.ndarray]:
+def _gaps(
+    shape: Shape, c: np.ndarray, vertices: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Upper bounds (V,) [m] of each vertex's distance to the shape, and the outer radial
     projections (V, 3) of the vertices (where refining planes go)."""
     offset = vertices - c
