@@ -1,6 +1,7 @@
 # Two commands on a fresh machine with Python >= 3.10 and pip:
 #   make demo   create .venv, install escort, run the flagship scenario and write its report
-#   make test   create .venv with the test extras, run ruff check, ruff format --check, pytest
+#   make test   create .venv with the test extras, run ruff check, ruff format --check, mypy,
+#               pytest
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -25,6 +26,7 @@ demo: $(VENV)/.base-installed
 test: $(VENV)/.test-installed
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/pytest
 
 # Every thesis scenario at full length; writes docs/reproduction.md from what it measures.
@@ -42,9 +44,9 @@ campaign: $(VENV)/.base-installed
 	nice -n 19 $(BIN)/escort campaign run feasible --n 1000 --seed 1 --duration 5 \
 		--out runs/campaign-feasible-1
 
-# The README's picture of the flagship report (needs Debian's chromium, as the browser test).
-screenshot: docs/report-screenshot.png
-docs/report-screenshot.png: $(VENV)/.test-installed
+# The README's picture of the flagship report (needs Debian's chromium, as the browser test);
+# always redrawn from a fresh flagship run, so that it shows the report as the code draws it.
+screenshot: $(VENV)/.test-installed
 	$(BIN)/escort run --quiet --out runs/flagship
 	$(BIN)/python -c "from escort.viz.report import screenshot_report; screenshot_report('runs/flagship/report.html', 'docs/report-screenshot.png')"
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from rich.console import Console
 
@@ -19,6 +19,9 @@ if TYPE_CHECKING:
     from escort.campaign.spec import Campaign
 
 __all__ = ["add_parser"]
+
+#: The parser class of escort's subcommands (escort.cli's, which reports errors its way).
+Parser = TypeVar("Parser", bound=argparse.ArgumentParser)
 
 
 def _campaign(args: argparse.Namespace) -> Campaign:
@@ -105,7 +108,7 @@ def _common(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(sub: argparse._SubParsersAction[Parser]) -> None:
     """The ``campaign`` command and its subcommands, on escort's subparsers ``sub``."""
     campaign = sub.add_parser(
         "campaign",

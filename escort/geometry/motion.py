@@ -20,8 +20,11 @@ from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from escort.errors import ShapeError
+from escort.geometry.checks import as_finite, as_nonnegative, as_rotation_matrix
+from escort.geometry.registry import register
 from escort.spatial import MovingFrame, as_point, as_rotation, cross3, exp_so3
 
 __all__ = [
@@ -38,32 +41,23 @@ __all__ = [
 
 MOTIONS: dict[str, type[Motion]] = {}
 
+#: A rotation parameter (:func:`escort.spatial.as_rotation`).
+Rotation = ArrayLike | float | None
+#: ``provider(t) -> (pose (4, 4), twist (6,), accel (6,))`` of a :class:`LinkMotion`.
+LinkProvider = Callable[[float], tuple[ArrayLike, ArrayLike, ArrayLike]]
+
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
 
 
-def _register(name: str):
-    def deco(cls):
-        cls.kind = name
-        MOTIONS[name] = cls
-        return cls
-
-    return deco
+def _register(name: str) -> Callable[[type[Motion]], type[Motion]]:
+    """Class decorator: record ``cls`` in :data:`MOTIONS` under ``name``."""
+    return register(MOTIONS, name)
 
 
-def _point3(value, name: str) -> np.ndarray:
+def _point3(value: ArrayLike, name: str) -> np.ndarray:
     v = as_point(value, name)
     return v if v.shape[0] == 3 else np.array([v[0], v[1], 0.0])
-
-
-def _float(value, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name} must be a number, got {value!r}") from exc
-    if not math.isfinite(out):
-        raise ShapeError(f"{name} must be finite, got {value!r}")
-    return out
 
 
 class Motion(ABC):
@@ -89,12 +83,12 @@ class Static(Motion):
 
     moving = False
 
-    def __init__(self, position=(0.0, 0.0, 0.0), rotation=None):
+    def __init__(self, position: ArrayLike = (0.0, 0.0, 0.0), rotation: Rotation = None):
         self._state = MovingFrame.at_rest(
             as_rotation(rotation, "Static: rotation"), _point3(position, "Static: position")
         )
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         return self._state
 
 
@@ -107,21 +101,21 @@ class Linear(Motion):
 
     def __init__(
         self,
-        position=(0.0, 0.0, 0.0),
-        velocity=(0.0, 0.0, 0.0),
-        rotation=None,
-        angular_velocity=(0.0, 0.0, 0.0),
+        position: ArrayLike = (0.0, 0.0, 0.0),
+        velocity: ArrayLike = (0.0, 0.0, 0.0),
+        rotation: Rotation = None,
+        angular_velocity: ArrayLike = (0.0, 0.0, 0.0),
         t0: float = 0.0,
     ):
         self.p0 = _point3(position, "Linear: position")
         self.v = _point3(velocity, "Linear: velocity")
         self.R0 = as_rotation(rotation, "Linear: rotation")
         self.omega = _point3(angular_velocity, "Linear: angular_velocity")
-        self.t0 = _float(t0, "Linear: t0")
+        self.t0 = as_finite(t0, "Linear: t0")
         self._spin = bool(np.any(self.omega != 0.0))
         self._p, self._v = self.p0.tolist(), self.v.tolist()
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         dt = t - self.t0
         R = exp_so3(self.omega * dt) @ self.R0 if self._spin else self.R0
         (px, py, pz), (vx, vy, vz) = self._p, self._v
@@ -154,30 +148,28 @@ class Circular(Motion):
 
     def __init__(
         self,
-        center=(0.0, 0.0, 0.0),
+        center: ArrayLike = (0.0, 0.0, 0.0),
         radius: float = 1.0,
         angular_speed: float = 1.0,
-        axis=(0.0, 0.0, 1.0),
+        axis: ArrayLike = (0.0, 0.0, 1.0),
         phase: float = 0.0,
-        rotation=None,
+        rotation: Rotation = None,
         spin: bool = False,
     ):
         self.c = _point3(center, "Circular: center")
-        self.radius = _float(radius, "Circular: radius")
-        if self.radius < 0.0:
-            raise ShapeError(f"Circular: radius must be >= 0, got {radius!r}")
-        self.w = _float(angular_speed, "Circular: angular_speed")
+        self.radius = as_nonnegative(radius, "Circular: radius")
+        self.w = as_finite(angular_speed, "Circular: angular_speed")
         ax = _point3(axis, "Circular: axis")
         if np.linalg.norm(ax) < 1e-12:
             raise ShapeError("Circular: axis must be non-zero")
         self.axis = ax / np.linalg.norm(ax)
-        self.phase = _float(phase, "Circular: phase")
+        self.phase = as_finite(phase, "Circular: phase")
         self.R0 = as_rotation(rotation, "Circular: rotation")
         self.spin = bool(spin)
         self.e1, self.e2 = _perpendicular_basis(self.axis)
         self._e1, self._e2, self._c = self.e1.tolist(), self.e2.tolist(), self.c.tolist()
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         th = self.w * t + self.phase
         c, s = math.cos(th), math.sin(th)
         r, w = self.radius, self.w
@@ -204,22 +196,20 @@ class Oscillating(Motion):
 
     def __init__(
         self,
-        center=(0.0, 0.0, 0.0),
-        amplitude=(0.1, 0.0, 0.0),
+        center: ArrayLike = (0.0, 0.0, 0.0),
+        amplitude: ArrayLike = (0.1, 0.0, 0.0),
         frequency: float = 1.0,
         phase: float = 0.0,
-        rotation=None,
+        rotation: Rotation = None,
     ):
         self.c = _point3(center, "Oscillating: center")
         self.A = _point3(amplitude, "Oscillating: amplitude")
-        self.f = _float(frequency, "Oscillating: frequency")
-        if self.f < 0.0:
-            raise ShapeError(f"Oscillating: frequency must be >= 0, got {frequency!r}")
-        self.phase = _float(phase, "Oscillating: phase")
+        self.f = as_nonnegative(frequency, "Oscillating: frequency")
+        self.phase = as_finite(phase, "Oscillating: phase")
         self.R0 = as_rotation(rotation, "Oscillating: rotation")
         self._c, self._A = self.c.tolist(), self.A.tolist()
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         w = 2.0 * math.pi * self.f
         th = w * t + self.phase
         s, c = math.sin(th), math.cos(th)
@@ -243,7 +233,7 @@ class Waypoints(Motion):
     before ``times[0]`` and after ``times[-1]``. Constant ``rotation``.
     """
 
-    def __init__(self, points, times, rotation=None):
+    def __init__(self, points: ArrayLike, times: ArrayLike, rotation: Rotation = None):
         try:
             P = np.asarray(points, dtype=float)
             T = np.asarray(times, dtype=float)
@@ -270,7 +260,7 @@ class Waypoints(Motion):
         self._M = self._second_derivatives(P, T)
 
     @staticmethod
-    def _second_derivatives(P, T):
+    def _second_derivatives(P: np.ndarray, T: np.ndarray) -> np.ndarray:
         """Second derivatives at the knots of the cubic spline with zero end velocities."""
         n = P.shape[0]
         h = np.diff(T)
@@ -286,7 +276,7 @@ class Waypoints(Motion):
             rhs[i] = 6.0 * (slopes[i] - slopes[i - 1])
         return np.linalg.solve(A, rhs)
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         T, P, M = self.times, self.points, self._M
         if t <= T[0]:
             return MovingFrame.at_rest(self.R0, P[0].copy())
@@ -314,13 +304,13 @@ class Swing(Motion):
 
     def __init__(
         self,
-        pivot=(0.0, 0.0, 0.0),
-        offset=(0.0, -1.0, 0.0),
-        axis=(0.0, 0.0, 1.0),
+        pivot: ArrayLike = (0.0, 0.0, 0.0),
+        offset: ArrayLike = (0.0, -1.0, 0.0),
+        axis: ArrayLike = (0.0, 0.0, 1.0),
         amplitude: float = 0.3,
         frequency: float = 0.5,
         phase: float = 0.0,
-        rotation=None,
+        rotation: Rotation = None,
     ):
         self.pivot = _point3(pivot, "Swing: pivot")
         self.offset = _point3(offset, "Swing: offset")
@@ -329,14 +319,12 @@ class Swing(Motion):
         if norm < 1e-12:
             raise ShapeError("Swing: axis must be non-zero")
         self.axis = k / norm
-        self.amplitude = _float(amplitude, "Swing: amplitude")
-        self.frequency = _float(frequency, "Swing: frequency")
-        if self.frequency < 0.0:
-            raise ShapeError(f"Swing: frequency must be >= 0, got {frequency!r}")
-        self.phase = _float(phase, "Swing: phase")
+        self.amplitude = as_finite(amplitude, "Swing: amplitude")
+        self.frequency = as_nonnegative(frequency, "Swing: frequency")
+        self.phase = as_finite(phase, "Swing: phase")
         self.R0 = as_rotation(rotation, "Swing: rotation")
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         w = 2.0 * math.pi * self.frequency
         th = w * t + self.phase
         theta = self.amplitude * math.sin(th)
@@ -370,7 +358,7 @@ class LinkMotion(Motion):
       computed; :meth:`state` then returns the last state set, whatever ``t``.
     """
 
-    def __init__(self, provider: Callable | None = None, pose=None):
+    def __init__(self, provider: LinkProvider | None = None, pose: ArrayLike | None = None):
         if provider is not None and not callable(provider):
             raise ShapeError(f"LinkMotion: provider must be callable, got {provider!r}")
         self.provider = provider
@@ -378,19 +366,39 @@ class LinkMotion(Motion):
         if pose is not None:
             self.set_state(pose)
 
-    def set_state(self, pose, twist=None, accel=None) -> None:
-        """Set the link frame's pose (4x4), twist (6,) and acceleration (6,) (default zero)."""
-        T = np.asarray(pose, dtype=float)
+    def set_state(
+        self, pose: ArrayLike, twist: ArrayLike | None = None, accel: ArrayLike | None = None
+    ) -> None:
+        """Set the link frame's pose (4x4: a rotation, checked orthonormal, and a position
+        [m]), twist (6,) [m/s, rad/s] and acceleration (6,) [m/s^2, rad/s^2] (default zero)."""
+        try:
+            T = np.asarray(pose, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(f"LinkMotion: pose must be a finite 4x4 matrix, got {pose!r}") from exc
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ShapeError(f"LinkMotion: pose must be a finite 4x4 matrix, got shape {T.shape}")
-        tw = np.zeros(6) if twist is None else np.asarray(twist, dtype=float).reshape(6)
-        ac = np.zeros(6) if accel is None else np.asarray(accel, dtype=float).reshape(6)
+        as_rotation_matrix(T[:3, :3], "LinkMotion: pose[:3, :3]")
+        tw = _six(twist, "twist")
+        ac = _six(accel, "accel")
         self._state = MovingFrame(T[:3, 3].copy(), T[:3, :3].copy(), tw[:3], tw[3:], ac[:3], ac[3:])
 
-    def state(self, t):
+    def state(self, t: float) -> MovingFrame:
         if self.provider is not None:
             pose, twist, accel = self.provider(t)
             self.set_state(pose, twist, accel)
         if self._state is None:
             raise ShapeError("LinkMotion: no state yet; give a provider or call set_state()")
         return self._state
+
+
+def _six(value: ArrayLike | None, name: str) -> np.ndarray:
+    """A finite (6,) twist or acceleration of :meth:`LinkMotion.set_state` (zero if None)."""
+    if value is None:
+        return np.zeros(6)
+    try:
+        v = np.asarray(value, dtype=float).reshape(6)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"LinkMotion: {name} must be 6 finite numbers, got {value!r}") from exc
+    if not np.all(np.isfinite(v)):
+        raise ShapeError(f"LinkMotion: {name} must be 6 finite numbers, got {value!r}")
+    return v

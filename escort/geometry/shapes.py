@@ -15,12 +15,16 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from escort.errors import ShapeError
-from escort.geometry._fast import dot
-from escort.geometry.base import Shape, as_positive, register_shape
+from escort.geometry.base import Evaluation, Shape, register_shape
+from escort.geometry.checks import as_finite, as_positive
+from escort.geometry.fast_ops import dot
 from escort.geometry.rfunctions import r_combine
 from escort.spatial import as_point, as_rotation
 
@@ -35,6 +39,10 @@ __all__ = [
     "Superellipse",
     "Superellipsoid",
 ]
+
+#: A rotation parameter: None, an angle [rad] about z, a rotation vector, a quaternion
+#: (x, y, z, w) or a 3x3 matrix (:func:`escort.spatial.as_rotation`).
+Rotation = ArrayLike | float | None
 
 _PLANE_MASK = np.array([1.0, 1.0, 0.0])
 _SOLID_MASK = np.ones(3)
@@ -53,17 +61,36 @@ def _diag(d: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
     return out
 
 
+def _quadric(
+    scale: np.ndarray, level: Any, hessian: np.ndarray, z: np.ndarray, order: int
+) -> Evaluation:
+    """beta = sum scale_i z_i^2 - level, its gradient 2 scale z and (constant) Hessian: the
+    canonical sphere (scale 1, level r^2) and ellipsoid (scale 1 / a^2, level 1)."""
+    g = 2.0 * scale * z
+    b = 0.5 * dot(g, z) - level
+    h = np.broadcast_to(hessian, (*z.shape, 3)) if order >= 2 else None
+    return b, g, h
+
+
 class Primitive(Shape):
     """A shape with closed-form canonical evaluation, placed by ``center`` and ``rotation``.
 
-    Subclasses fill ``self._arr`` (parameter arrays) and implement :meth:`_canonical`; the
-    estimator stacks ``_arr`` over all primitives with the same :meth:`_key`.
+    A primitive is evaluated in its canonical frame z = R^T (x - c) by a class-level function
+    of stacked parameter arrays, so that the distance estimator evaluates all primitives of one
+    :attr:`batch_key` in one vectorized call: :meth:`stack_parameters` stacks their
+    parameters, :meth:`canonical_pieces` (and, where :attr:`has_canonical_sdf`,
+    :meth:`canonical_sdf`) evaluates them. Subclasses fill ``self._arr`` (their parameter
+    arrays) and implement :meth:`_canonical`.
     """
 
     center: np.ndarray  # (3,) [m] in the shape frame
     rotation: np.ndarray  # (3, 3)
+    #: Whether :meth:`canonical_sdf` gives the exact signed distance as one smooth piece.
+    has_canonical_sdf: ClassVar[bool] = False
+    _arr: dict[str, Any]  # the canonical parameters, arrays or numpy scalars (stack_parameters)
+    _radius: float  # [m] the canonical bounding radius
 
-    def _place(self, center, rotation, dims=(2, 3)) -> None:
+    def _place(self, center: ArrayLike, rotation: Rotation, dims: tuple[int, ...] = (2, 3)) -> None:
         c = as_point(center, f"{type(self).__name__}: center", dims)
         self.dim = int(c.shape[0])
         self.center = _embed(c)
@@ -76,46 +103,71 @@ class Primitive(Shape):
         self.rotation = R
         self._mask = _PLANE_MASK if self.dim == 2 else _SOLID_MASK
 
-    def _key(self) -> tuple:
-        """Primitives with equal keys share one vectorized evaluation in the estimator."""
+    # ----------------------------------------------------------------- batched evaluation
+    @property
+    def batch_key(self) -> tuple:
+        """Primitives with equal keys share one vectorized evaluation in the estimator; the key
+        is the first argument of :meth:`canonical_pieces` (its class first)."""
         return (type(self), self.dim)
+
+    @staticmethod
+    def stack_parameters(primitives: Sequence[Primitive]) -> dict[str, np.ndarray]:
+        """The canonical parameters of ``primitives`` (all of one :attr:`batch_key`), each
+        stacked along a new first axis: the ``params`` of :meth:`canonical_pieces` for points
+        ``z`` ``(..., len(primitives), 3)``."""
+        first = primitives[0]
+        return {k: np.stack([np.asarray(p._arr[k]) for p in primitives]) for k in first._arr}
 
     @classmethod
     @abstractmethod
-    def _canonical(cls, key: tuple, arr: dict, z: np.ndarray, order: int):
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         """beta, gradient, Hessian in the canonical frame for stacked parameters ``arr``."""
 
     @classmethod
-    def _canonical_pieces(cls, key: tuple, arr: dict, z: np.ndarray, order: int):
-        """Pieces (see :meth:`Shape._eval_pieces`) in the canonical frame; one by default."""
-        b, g, h = cls._canonical(key, arr, z, order)
+    def canonical_pieces(
+        cls, key: tuple, params: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
+        """Pieces (see :meth:`Shape.evaluate_pieces`) at canonical points ``z`` ``(..., 3)``
+        for the parameters ``params`` of :meth:`stack_parameters` (or of one primitive); one
+        piece unless the shape is an R-function intersection (a box). Unchecked."""
+        b, g, h = cls._canonical(key, params, z, order)
         return b[..., None], g[..., None, :], None if h is None else h[..., None, :, :]
+
+    @classmethod
+    def canonical_sdf(
+        cls, key: tuple, params: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
+        """The exact signed distance (same boundary as beta, one smooth piece) in the canonical
+        frame, as :meth:`Shape.evaluate`; only where :attr:`has_canonical_sdf`."""
+        raise NotImplementedError(f"{cls.__name__} has no canonical signed distance")
 
     def canonical_bound(self) -> tuple[np.ndarray, float]:
         """Bounding sphere (centre (3,), radius) in the canonical frame."""
         return np.zeros(3), self._radius
 
-    def bounding_sphere(self):
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
         c, r = self.canonical_bound()
         return self.center + self.rotation @ c, r
 
-    def _eval(self, x, order):
+    def evaluate(self, x: np.ndarray, order: int) -> Evaluation:
+        return self._placed(self._canonical, x, order)
+
+    def evaluate_pieces(self, x: np.ndarray, order: int) -> Evaluation:
+        return self._placed(self.canonical_pieces, x, order)
+
+    def _placed(
+        self, canonical: Callable[..., Evaluation], x: np.ndarray, order: int
+    ) -> Evaluation:
+        """A canonical evaluation at shape-frame points: z = R^T (x - c), gradients R g."""
         R = self.rotation
         z = (x - self.center) @ R
-        b, g, h = self._canonical(self._key(), self._arr, z, order)
+        b, g, h = canonical(self.batch_key, self._arr, z, order)
         g = g @ R.T
         if h is not None:
             h = R @ h @ R.T
         return b, g, h
-
-    def _eval_pieces(self, x, order):
-        R = self.rotation
-        z = (x - self.center) @ R
-        b, G, H = self._canonical_pieces(self._key(), self._arr, z, order)
-        G = G @ R.T
-        if H is not None:
-            H = R @ H @ R.T
-        return b, G, H
 
 
 # ---------------------------------------------------------------------------------- sphere
@@ -127,7 +179,7 @@ class Sphere(Primitive):
     2 (x - c) points out of the ball. The estimator measures spheres in closed form.
     """
 
-    def __init__(self, center=(0.0, 0.0, 0.0), radius: float = 1.0):
+    def __init__(self, center: ArrayLike = (0.0, 0.0, 0.0), radius: float = 1.0):
         self._place(center, None)
         self.radius = as_positive(radius, "Sphere: radius")
         self._radius = self.radius
@@ -138,14 +190,12 @@ class Sphere(Primitive):
         }
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
-        w = arr["w"]
-        g = 2.0 * w * z
-        b = 0.5 * dot(g, z) - arr["r2"]
-        h = np.broadcast_to(arr["H"], (*z.shape, 3)) if order >= 2 else None
-        return b, g, h
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
+        return _quadric(arr["w"], arr["r2"], arr["H"], z, order)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"Sphere(center={self.center[: self.dim].tolist()}, radius={self.radius})"
 
 
@@ -158,7 +208,12 @@ class Ellipsoid(Primitive):
     ``rotation``.
     """
 
-    def __init__(self, center=(0.0, 0.0, 0.0), radii=(1.0, 1.0, 1.0), rotation=None):
+    def __init__(
+        self,
+        center: ArrayLike = (0.0, 0.0, 0.0),
+        radii: ArrayLike = (1.0, 1.0, 1.0),
+        rotation: Rotation = None,
+    ):
         self._place(center, rotation)
         a = as_point(radii, "Ellipsoid: radii", (self.dim,))
         if np.any(a <= 0.0):
@@ -169,13 +224,12 @@ class Ellipsoid(Primitive):
         self._arr = {"inv_a2": self._mask / a3**2, "H": np.diag(2.0 * self._mask / a3**2)}
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
-        g = 2.0 * arr["inv_a2"] * z
-        b = 0.5 * dot(g, z) - 1.0
-        h = np.broadcast_to(arr["H"], (*z.shape, 3)) if order >= 2 else None
-        return b, g, h
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
+        return _quadric(arr["inv_a2"], 1.0, arr["H"], z, order)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"Ellipsoid(center={self.center[: self.dim].tolist()}, radii={self.radii.tolist()})"
 
 
@@ -191,7 +245,11 @@ class Box(Primitive):
     """
 
     def __init__(
-        self, center=(0.0, 0.0, 0.0), half_extents=(0.5, 0.5, 0.5), rotation=None, form: str = "abs"
+        self,
+        center: ArrayLike = (0.0, 0.0, 0.0),
+        half_extents: ArrayLike = (0.5, 0.5, 0.5),
+        rotation: Rotation = None,
+        form: str = "abs",
     ):
         self._place(center, rotation)
         h = as_point(half_extents, "Box: half_extents", (self.dim,))
@@ -204,13 +262,18 @@ class Box(Primitive):
         self._radius = float(np.linalg.norm(h))
         self._arr = {"h": _embed(h)}
 
-    def _key(self):
+    has_canonical_sdf = True
+
+    @property
+    def batch_key(self) -> tuple:
         return (type(self), self.dim, self.form)
 
     @classmethod
-    def _canonical_pieces(cls, key, arr, z, order):
+    def canonical_pieces(
+        cls, key: tuple, params: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         _, dim, form = key
-        h = arr["h"]
+        h = params["h"]
         if form == "abs":
             slabs = np.abs(z[..., :dim]) - h[..., :dim]
             dslab = np.sign(z[..., :dim])
@@ -226,17 +289,21 @@ class Box(Primitive):
         return slabs, G, H
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
-        return r_combine(*cls._canonical_pieces(key, arr, z, order))
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
+        return r_combine(*cls.canonical_pieces(key, arr, z, order))
 
     @classmethod
-    def _canonical_sdf(cls, key, arr, z, order):
+    def canonical_sdf(
+        cls, key: tuple, params: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         """The box's exact signed distance (same boundary; C1 outside, one smooth piece): the
         estimator's variable step measures boxes with it. Outside, its Hessian is that of the
         distance to the nearest face, edge or corner: (D_A - u u^T) / d over the axes A the
         point is beyond."""
         dim = key[1]
-        q = np.abs(z) - arr["h"]
+        q = np.abs(z) - params["h"]
         if dim == 2:
             q[..., 2] = -np.inf  # z never binds (a prism)
         qp = np.maximum(q, 0.0)
@@ -264,7 +331,7 @@ class Box(Primitive):
             H *= outside[..., None, None]
         return b, g, H
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (
             f"Box(center={self.center[: self.dim].tolist()}, "
             f"half_extents={self.half_extents.tolist()}, form={self.form!r})"
@@ -282,17 +349,12 @@ class HalfSpace(Primitive):
     exact signed distance. This is coal's ``Halfspace(n, d)`` convention.
     """
 
-    def __init__(self, normal=(0.0, 0.0, 1.0), offset: float = 0.0):
+    def __init__(self, normal: ArrayLike = (0.0, 0.0, 1.0), offset: float = 0.0):
         n = as_point(normal, "HalfSpace: normal")
         norm = float(np.linalg.norm(n))
         if norm < 1e-12:
             raise ShapeError("HalfSpace: normal must be non-zero")
-        try:
-            off = float(offset)
-        except (TypeError, ValueError) as exc:
-            raise ShapeError(f"HalfSpace: offset must be a number, got {offset!r}") from exc
-        if not math.isfinite(off):
-            raise ShapeError(f"HalfSpace: offset must be finite, got {offset!r}")
+        off = as_finite(offset, "HalfSpace: offset")
         self.dim = int(n.shape[0])
         self.unit_normal = _embed(n / norm)
         self.offset = off / norm
@@ -302,21 +364,23 @@ class HalfSpace(Primitive):
         self._radius = math.inf
         self._arr = {"n": self.unit_normal, "d": np.float64(self.offset)}
 
-    def canonical_bound(self):
+    def canonical_bound(self) -> tuple[np.ndarray, float]:
         return self.unit_normal * self.offset, math.inf
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         n = arr["n"]
         b = np.sum(n * z, axis=-1) - arr["d"]
         g = np.broadcast_to(n, z.shape).copy()
         h = np.zeros((*z.shape, 3)) if order >= 2 else None
         return b, g, h
 
-    def _eval(self, x, order):  # identity frame
-        return self._canonical(self._key(), self._arr, x, order)
+    def evaluate(self, x: np.ndarray, order: int) -> Evaluation:  # identity frame
+        return self._canonical(self.batch_key, self._arr, x, order)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"HalfSpace(normal={self.unit_normal[: self.dim].tolist()}, offset={self.offset})"
 
 
@@ -333,7 +397,11 @@ class Cylinder(Primitive):
     """
 
     def __init__(
-        self, center=(0.0, 0.0, 0.0), radius: float = 0.5, half_length: float = 0.5, rotation=None
+        self,
+        center: ArrayLike = (0.0, 0.0, 0.0),
+        radius: float = 0.5,
+        half_length: float = 0.5,
+        rotation: Rotation = None,
     ):
         self._place(center, rotation, dims=(3,))
         self.radius = as_positive(radius, "Cylinder: radius")
@@ -342,7 +410,9 @@ class Cylinder(Primitive):
         self._arr = {"r": np.float64(self.radius), "h": np.float64(self.half_length)}
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         r, hl = arr["r"], arr["h"]
         x, y, zz = z[..., 0], z[..., 1], z[..., 2]
         rho = np.sqrt(x * x + y * y)
@@ -390,7 +460,7 @@ class Cylinder(Primitive):
             H[..., 1, 2] = H[..., 2, 1] = c_rz * ey
         return b, g, H
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (
             f"Cylinder(center={self.center.tolist()}, radius={self.radius}, "
             f"half_length={self.half_length})"
@@ -407,7 +477,9 @@ class Capsule(Primitive):
     measures capsule obstacles in closed form (segment-segment).
     """
 
-    def __init__(self, p0=(0.0, 0.0, 0.0), p1=(0.0, 0.0, 1.0), radius: float = 0.05):
+    def __init__(
+        self, p0: ArrayLike = (0.0, 0.0, 0.0), p1: ArrayLike = (0.0, 0.0, 1.0), radius: float = 0.05
+    ):
         a = as_point(p0, "Capsule: p0")
         b = as_point(p1, "Capsule: p1", (a.shape[0],))
         self.dim = int(a.shape[0])
@@ -439,11 +511,13 @@ class Capsule(Primitive):
             "w": self._mask,
         }
 
-    def canonical_bound(self):
+    def canonical_bound(self) -> tuple[np.ndarray, float]:
         return 0.5 * (self.p0 + self.p1), self._radius
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         p0, u, uu, w = arr["p0"], arr["u"], arr["uu"], arr["w"]
         uu_ok = uu > 1e-24
         s_raw = np.sum((z - p0) * u, axis=-1) / np.where(uu_ok, uu, 1.0)
@@ -468,10 +542,10 @@ class Capsule(Primitive):
             hess = hess / rho_c[..., None, None]
         return b, g, hess
 
-    def _eval(self, x, order):  # identity frame
-        return self._canonical(self._key(), self._arr, x, order)
+    def evaluate(self, x: np.ndarray, order: int) -> Evaluation:  # identity frame
+        return self._canonical(self.batch_key, self._arr, x, order)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (
             f"Capsule(p0={self.p0[: self.dim].tolist()}, p1={self.p1[: self.dim].tolist()}, "
             f"radius={self.radius})"
@@ -487,10 +561,16 @@ class Superellipsoid(Primitive):
     (figure 4.10): same boundary, but homogeneous of degree one, so beta grows like a distance
     and the estimator's Newton projection converges fast. ``exponent >= 2`` (2 is the
     ellipsoid; large exponents approach the box) keeps beta convex and twice differentiable.
+    The Hessian's curvature, which grows as 1 / N towards the centre, is capped within 1e-6 of
+    the size from it.
     """
 
     def __init__(
-        self, center=(0.0, 0.0, 0.0), radii=(1.0, 1.0, 1.0), exponent: float = 4.0, rotation=None
+        self,
+        center: ArrayLike = (0.0, 0.0, 0.0),
+        radii: ArrayLike = (1.0, 1.0, 1.0),
+        exponent: float = 4.0,
+        rotation: Rotation = None,
     ):
         self._place(center, rotation)
         a = as_point(radii, f"{type(self).__name__}: radii", (self.dim,))
@@ -506,7 +586,9 @@ class Superellipsoid(Primitive):
         self._arr = {"inv_a": self._mask / a3, "e": np.float64(e)}
 
     @classmethod
-    def _canonical(cls, key, arr, z, order):
+    def _canonical(
+        cls, key: tuple, arr: Mapping[str, Any], z: np.ndarray, order: int
+    ) -> Evaluation:
         inv_a, e = arr["inv_a"], arr["e"]
         y = np.abs(z * inv_a)
         m = np.max(y, axis=-1)
@@ -523,13 +605,15 @@ class Superellipsoid(Primitive):
         hess = None
         if order >= 2:
             qa = g
-            coef = ((np.asarray(e) - 1.0) / N_s)[..., None, None]
+            # The curvature of the e-norm grows as 1 / N at the centre: capped at 1e-6 of the
+            # size, as the capsule's and the cylinder's (a subnormal point overflowed).
+            coef = ((np.asarray(e) - 1.0) / np.maximum(N_s, 1e-6))[..., None, None]
             d = t ** (e_ - 2.0) * inv_a * inv_a
             hess = coef * (_diag(d, z.shape[:-1]) - qa[..., :, None] * qa[..., None, :])
             hess = np.where(m_ok[..., None, None], hess, 0.0)
         return b, g, hess
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (
             f"{type(self).__name__}(center={self.center[: self.dim].tolist()}, "
             f"radii={self.radii.tolist()}, exponent={self.exponent})"
@@ -540,10 +624,17 @@ class Superellipsoid(Primitive):
 class Superellipse(Superellipsoid):
     """The planar superellipse |x/a|^e + |y/b|^e = 1 of figure 4.10 (a prism along z)."""
 
-    def __init__(self, center=(0.0, 0.0), radii=(1.0, 0.2), exponent: float = 4.0, rotation=None):
+    def __init__(
+        self,
+        center: ArrayLike = (0.0, 0.0),
+        radii: ArrayLike = (1.0, 0.2),
+        exponent: float = 4.0,
+        rotation: Rotation = None,
+    ):
         if np.asarray(center).shape != (2,):
             raise ShapeError(f"Superellipse: center must be 2 numbers, got {center!r}")
         super().__init__(center, radii, exponent, rotation)
 
-    def _key(self):
+    @property
+    def batch_key(self) -> tuple:
         return (Superellipsoid, self.dim)

@@ -69,7 +69,7 @@ class EstimatorSensor:
     def measure(
         self, t: float, kin: Kinematics, segments: np.ndarray, velocities: np.ndarray
     ) -> PairBlock:
-        g = self.estimator.update(t, segments, velocities)
+        g = self.estimator.update(t, segments, velocities, checked=False)  # the 1 kHz path
         distance = np.where(g.distance <= self.sensing_range, g.distance, np.inf)
         if self.mask is not None:
             distance[~self.mask] = np.inf
@@ -104,7 +104,9 @@ class CoalSensor:
 BACKENDS: dict[str, Callable[..., Any]] = {"estimator": EstimatorSensor, "exact": CoalSensor}
 
 
-def environment_sensor(name: str, bodies, obstacles, **kwargs) -> EnvironmentSensor:
+def environment_sensor(
+    name: str, bodies: FollowerBodies, obstacles: Sequence[Obstacle], **kwargs: Any
+) -> EnvironmentSensor:
     """The backend ``name`` (a key of :data:`BACKENDS`) for ``bodies`` and ``obstacles``."""
     if name not in BACKENDS:
         raise ScenarioError(f"unknown distance backend {name!r} (known: {', '.join(BACKENDS)})")

@@ -28,6 +28,8 @@ from escort.sim.summary import RunStats, summarize
 
 __all__ = ["DIVERGED_SPEED2", "Result", "Simulation", "run", "simulate", "write_files"]
 
+_NOTHING_JUDGED = np.zeros((0, 0))
+
 #: |dq|^2 [rad^2/s^2] beyond which the follower's integration is taken as diverged: no
 #: manipulator turns at 1e4 rad/s, and stopping there keeps the arithmetic finite.
 DIVERGED_SPEED2 = 1e8
@@ -48,7 +50,8 @@ class Result:
 
 
 class _Progress:
-    """A rich progress bar that appears only for runs longer than about a second."""
+    """A rich progress bar that appears only for runs longer than about a second; it stays
+    on the terminal where the run ended (100 % for a complete run)."""
 
     def __init__(self, total: int, label: str, console: Console | None, enabled: bool) -> None:
         self.total, self.label = total, label
@@ -71,12 +74,11 @@ class _Progress:
                 TextColumn("{task.percentage:>3.0f}%  t = {task.fields[t]:.2f} s"),
                 TimeRemainingColumn(),
                 console=self.console,
-                transient=True,
             )
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=self.total, t=0.0)
         if self.task is not None:
-            self.bar.update(self.task, completed=done, t=t)
+            self.bar.update(self.task, completed=done, t=t, refresh=done >= self.total)
 
     def close(self) -> None:
         if self.bar is not None:
@@ -112,13 +114,14 @@ def simulate(
             clearance = sim.judge(step)
             stats.add(k, sim, step, clearance, us)
             if k % log_every == 0 or k == n_steps:
-                obstacles = (
-                    None if sim.world is None else [o.state(t) for o in sim.world.environment]
-                )
-                sample = run_log.Sample(sim, k, step, clearance, obstacles, us)
+                world = sim.world
+                obstacles = [] if world is None else [o.state(t) for o in world.environment]
+                judged = _NOTHING_JUDGED if clearance is None else clearance
+                sample = run_log.Sample(sim, k, step, judged, obstacles, us)
                 recorder.append(run_log.row(fields, sample))
             stats.done = k + 1
             if k == n_steps:
+                progress.update(k + 1, t)  # every step done: the bar ends at 100 %
                 break
             with np.errstate(over="ignore", invalid="ignore"):  # divergence is caught below
                 sim.advance(step)
@@ -130,7 +133,7 @@ def simulate(
                     f"the follower's state became {what} after t = {t:.4f} s (step {k})"
                 )
             if k % 200 == 0:
-                progress.update(k, t)
+                progress.update(k + 1, t)
     except KeyboardInterrupt:
         stop_reason = "interrupted (Ctrl-C)"
     except SimulationError as exc:
