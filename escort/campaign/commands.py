@@ -27,7 +27,13 @@ Parser = TypeVar("Parser", bound=argparse.ArgumentParser)
 def _campaign(args: argparse.Namespace) -> Campaign:
     from escort.campaign.spec import resolve_campaign
 
-    return resolve_campaign(args.family, n=args.n, seed=args.seed, duration=args.duration)
+    return resolve_campaign(
+        args.family,
+        n=args.n,
+        seed=args.seed,
+        duration=args.duration,
+        timeout_s=getattr(args, "timeout", None),
+    )
 
 
 def cmd_run(args: argparse.Namespace, console: Console) -> int:
@@ -39,6 +45,8 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
         raise UsageError(f"--workers: must be at least 1, got {args.workers}")
     if args.scheduler and (args.workers or args.serial):
         raise UsageError("--scheduler: give either an existing cluster or --workers/--serial")
+    if args.serial and args.workers:
+        raise UsageError("--serial: runs in this process, without the workers --workers asks for")
     campaign = _campaign(args)
     try:
         done = run_campaign(
@@ -103,7 +111,11 @@ def _common(p: argparse.ArgumentParser, out_help: str) -> None:
     )
     p.add_argument("--n", type=int, help="number of scenes (default: the file's, or 100)")
     p.add_argument("--seed", type=int, help="generator seed (default: the file's, or 0)")
-    p.add_argument("--duration", type=float, help="simulated time of each scene [s] (default 5)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        help="simulated time of each scene [s] (default: the file's, or 5; at least 0.1)",
+    )
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -123,6 +135,13 @@ def add_parser(sub: argparse._SubParsersAction[Parser]) -> None:
         "--workers", type=int, help="workers of the embedded cluster (default: one per core)"
     )
     run.add_argument("--serial", action="store_true", help="no Dask: one scene after another")
+    run.add_argument(
+        "--timeout",
+        type=float,
+        metavar="SECONDS",
+        help="wall time a scene may take before it is killed and recorded (default: the "
+        "file's, or 600)",
+    )
     run.set_defaults(handler=cmd_run)
     rep = inner.add_parser("report", help=cmd_report.__doc__, description=cmd_report.__doc__)
     rep.add_argument("dir", type=Path, help="a campaign directory")

@@ -10,6 +10,7 @@ A campaign file is TOML::
     timeout_s = 600.0       # wall time a scene may take before it is killed [s]
     keep_worst = 10         # run directories kept for the worst scenes that did not fail
     keep_per_class = 3      # and for this many failures of each failure class
+    max_kept_runs = 50      # but never more run directories than this in all
 
     [envelope]              # any field of escort.campaign.envelope.Envelope, overriding
     followers = ["kr16"]    # the family's value
@@ -17,7 +18,7 @@ A campaign file is TOML::
 
 Unknown keys and bad values stop with the file, the field and its line (exit status 2).
 ``escort campaign run FAMILY`` with FAMILY ``feasible`` or ``stress`` is the same with the
-defaults below; ``--n``, ``--seed`` and ``--duration`` override the file.
+defaults below; ``--n``, ``--seed``, ``--duration`` and ``--timeout`` override the file.
 """
 
 from __future__ import annotations
@@ -38,10 +39,14 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["DEFAULT_DURATION", "Campaign", "resolve_campaign"]
+__all__ = ["DEFAULT_DURATION", "MIN_DURATION", "Campaign", "resolve_campaign"]
 
 #: Simulated time [s] of a campaign scene unless asked otherwise.
 DEFAULT_DURATION = 5.0
+
+#: Shortest scene [s]: the generator places obstacles against two or more samples of the
+#: 10 Hz plan (escort.campaign.layout.PLAN_RATE_HZ).
+MIN_DURATION = 0.1
 
 
 class _CampaignTable(BaseModel):
@@ -49,11 +54,12 @@ class _CampaignTable(BaseModel):
 
     family: Literal["feasible", "stress"] = "feasible"
     n: int = Field(default=100, ge=1)
-    seed: int = 0
-    duration: float = Field(default=DEFAULT_DURATION, gt=0)
+    seed: int = Field(default=0, ge=0)
+    duration: float = Field(default=DEFAULT_DURATION, ge=MIN_DURATION)
     timeout_s: float = Field(default=600.0, gt=0)
     keep_worst: int = Field(default=10, ge=0)
     keep_per_class: int = Field(default=3, ge=0)
+    max_kept_runs: int = Field(default=50, ge=0)
 
 
 class _CampaignFile(BaseModel):
@@ -67,7 +73,7 @@ class _CampaignFile(BaseModel):
 class Campaign:
     """A resolved campaign: the family's name and its (overridden) ``envelope``, the count,
     seed, scene duration [s], per-scene timeout [s], the worst scenes and the failures per
-    class whose run directories are kept."""
+    class whose run directories are kept, and the most run directories kept in all."""
 
     family: str
     envelope: Envelope
@@ -77,6 +83,7 @@ class Campaign:
     timeout_s: float = 600.0
     keep_worst: int = 10
     keep_per_class: int = 3
+    max_kept_runs: int = 50
 
     def description(self) -> dict:
         """The JSON description stored in campaign.json (the count excepted, it may grow)."""
@@ -132,9 +139,13 @@ def resolve_campaign(
         raise UsageError(
             f"FAMILY: {family!r} is neither a family ({', '.join(FAMILIES)}) nor a campaign file"
         )
-    for flag, value in (("--n", n), ("--duration", duration), ("--timeout", timeout_s)):
+    for flag, value in (("--n", n), ("--timeout", timeout_s)):
         if value is not None and not value > 0:
             raise UsageError(f"{flag}: must be positive, got {value}")
+    if seed is not None and seed < 0:
+        raise UsageError(f"--seed: must be >= 0 (numpy's seeds are), got {seed}")
+    if duration is not None and not duration >= MIN_DURATION:
+        raise UsageError(f"--duration: a scene lasts at least {MIN_DURATION} s, got {duration}")
     return Campaign(
         family=table.family,
         envelope=envelope,
@@ -144,4 +155,5 @@ def resolve_campaign(
         timeout_s=table.timeout_s if timeout_s is None else float(timeout_s),
         keep_worst=table.keep_worst,
         keep_per_class=table.keep_per_class,
+        max_kept_runs=table.max_kept_runs,
     )

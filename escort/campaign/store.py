@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from escort import run_dir as files
 from escort.errors import RunDirError
@@ -28,7 +29,24 @@ CAMPAIGN_FILE = "campaign.json"
 
 #: Keys of campaign.json that say how a campaign is run, not which scenes it holds: a rerun
 #: may change them (the count may grow; the runs kept and the timeout do not change a run).
-EXECUTION_KEYS = ("n", "escort", "timeout_s", "keep_worst", "keep_per_class")
+EXECUTION_KEYS = ("n", "escort", "timeout_s", "keep_worst", "keep_per_class", "max_kept_runs")
+
+
+def _read_json(path: Path, what: str, keys: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The JSON object in ``path`` (``what`` it is, for the error), with ``keys``; a
+    :class:`RunDirError` naming the file (and the missing key) otherwise."""
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise RunDirError(f"{path}: cannot read the {what}: {exc.strerror}") from exc
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise RunDirError(f"{path}: the {what} is not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise RunDirError(f"{path}: the {what} must be a JSON object")
+    for key in keys:
+        if key not in data:
+            raise RunDirError(f"{path}: the {what} has no {key!r}")
+    return data
 
 
 class CampaignStore:
@@ -54,7 +72,7 @@ class CampaignStore:
                 "(give a new or empty one)"
             )
         if marker.is_file():
-            old = json.loads(marker.read_text())
+            old = self.campaign()
             same = {k: v for k, v in old.items() if k not in EXECUTION_KEYS}
             new = {k: v for k, v in campaign.items() if k not in EXECUTION_KEYS}
             if same != new:
@@ -72,7 +90,7 @@ class CampaignStore:
         marker = self.root / CAMPAIGN_FILE
         if not marker.is_file():
             raise RunDirError(f"{self.root}: not a campaign directory (no {CAMPAIGN_FILE})")
-        return json.loads(marker.read_text())
+        return _read_json(marker, "campaign description", ("family", "seed", "n"))
 
     def scene_path(self, stem: str) -> Path:
         return self.scenes / f"{stem}.toml"
@@ -89,7 +107,7 @@ class CampaignStore:
     def read_scene(self, stem: str) -> tuple[str, dict[str, str], dict]:
         """(text, extra files, params) of a written scene."""
         text = self.scene_path(stem).read_text()
-        sidecar = json.loads((self.scenes / f"{stem}.json").read_text())
+        sidecar = _read_json(self.scenes / f"{stem}.json", "scene's sidecar", ("params", "files"))
         extra = {name: (self.scenes / name).read_text() for name in sidecar["files"]}
         return text, extra, sidecar["params"]
 
@@ -104,4 +122,7 @@ class CampaignStore:
 
     def records(self) -> list[dict]:
         """Every finished scene's record, by stem."""
-        return [json.loads(p.read_text()) for p in sorted(self.results.glob("*.json"))]
+        return [
+            _read_json(p, "scene's record", ("stem", "status"))
+            for p in sorted(self.results.glob("*.json"))
+        ]

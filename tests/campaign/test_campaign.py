@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import os
 import shutil
@@ -14,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 
 from escort.campaign.execute import run_campaign
 from escort.campaign.results import comparable
@@ -96,6 +98,26 @@ def test_a_serial_campaign_writes_scenes_results_tables_and_page(serial):
 def test_a_rerun_skips_finished_scenes(serial, campaign_file):
     done = run_campaign(resolve_campaign(str(campaign_file)), serial, serial=True, quiet=True)
     assert (done.generated, done.ran) == (0, 0)
+
+
+def test_an_interrupted_campaign_resumes_with_the_scenes_it_lacks(serial, campaign_file, tmp_path):
+    """A campaign stopped after some scenes (here: three records taken away, as Ctrl-C
+    would leave them unwritten) runs only those on the next run, under a progress bar that
+    counts done, failed and collisions, and ends with the serial campaign's records."""
+    out = tmp_path / "resumed"
+    shutil.copytree(serial, out)
+    lost = sorted(CampaignStore(out).results.glob("*.json"))[:3]
+    for path in lost:
+        path.unlink()
+    terminal = Console(file=io.StringIO(), force_terminal=True, width=160)
+    done = run_campaign(resolve_campaign(str(campaign_file)), out, serial=True, console=terminal)
+    assert (done.generated, done.ran) == (0, 3)
+    assert _records(out) == _records(serial)
+    shown = terminal.file.getvalue()
+    assert "running" in shown
+    assert "3/3" in shown
+    assert "failed" in shown
+    assert "collisions" in shown
 
 
 def test_another_campaign_in_the_same_directory_is_refused(serial, campaign_file):
@@ -204,7 +226,29 @@ def test_the_command_line_says_what_is_wrong(tmp_path, capsys):
     assert main(["campaign", "run", str(bad), "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml, line 5: envelope.max_speed" in err
-    assert (
-        main(["campaign", "run", "feasible", "--out", str(tmp_path / "z"), "--workers", "0"]) == 2
-    )
-    assert "--workers" in capsys.readouterr().err
+    for flags, said in (
+        (["--workers", "0"], "--workers"),
+        (["--seed", "-1"], "--seed"),
+        (["--duration", "0.05"], "--duration"),
+        (["--timeout", "0"], "--timeout"),
+        (["--serial", "--workers", "2"], "--serial"),
+    ):
+        assert main(["campaign", "run", "feasible", "--out", str(tmp_path / "z"), *flags]) == 2
+        assert said in capsys.readouterr().err
+    assert not (tmp_path / "z").exists()  # refused before anything is written
+    short = tmp_path / "short.toml"
+    short.write_text("[campaign]\nduration = 0.01\n")
+    assert main(["campaign", "generate", str(short), "--out", str(tmp_path / "g")]) == 2
+    assert "short.toml, line 2: campaign.duration" in capsys.readouterr().err
+
+
+def test_a_damaged_campaign_directory_is_named_with_its_file(serial, tmp_path, capsys):
+    out = tmp_path / "damaged"
+    shutil.copytree(serial, out)
+    record = sorted(CampaignStore(out).results.glob("*.json"))[0]
+    record.write_text('{"stem": "scene-0000"')  # cut short (not by escort: it writes atomically)
+    assert main(["campaign", "report", str(out)]) == 2
+    assert f"{record}: the scene's record is not valid JSON" in capsys.readouterr().err
+    record.write_text('{"stem": "scene-0000"}')
+    assert main(["campaign", "report", str(out)]) == 2
+    assert f"{record}: the scene's record has no 'status'" in capsys.readouterr().err

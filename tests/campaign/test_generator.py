@@ -102,3 +102,24 @@ def test_every_motion_kind_keeps_its_speed(kind):
 def test_an_envelope_rejects_bad_ranges():
     with pytest.raises(ValueError, match="base_distance_m"):
         Envelope(base_distance_m=[2.0, 1.0])
+
+
+def test_the_command_in_a_scene_header_writes_the_same_file(scenes, tmp_path):
+    from escort.cli import main
+
+    line = next(x for x in scenes[2].text.splitlines() if "Written again by:" in x)
+    command = line.split("Written again by: ", 1)[1].split()
+    assert command[:3] == ["escort", "campaign", "generate"]
+    out = tmp_path / "again"
+    assert main([*command[1:-1], str(out), "--quiet"]) == 0
+    for scene in scenes:
+        assert (out / f"{scene.stem}.toml").read_text() == scene.text
+        for name, text in scene.files.items():
+            assert (out / name).read_text() == text
+
+
+def test_a_scene_too_short_for_the_plan_is_refused():
+    from escort.errors import EscortError
+
+    with pytest.raises(EscortError, match=r"at least 0\.1 s"):
+        generate_scene(FAMILIES["feasible"], "feasible", 5, 0, 0.05)
