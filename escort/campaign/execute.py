@@ -6,10 +6,10 @@
 2. runs the scenes without a result (each a task: escort.campaign.worker.run_scene),
    writing each record as it arrives, under a progress bar (done, failed, collisions so
    far, ETA),
-3. reruns the worst scenes that did not fail and a few failures of every failure class
-   (escort.campaign.results.kept_failures) to keep their run directories (the simulation
-   is deterministic, so they are the same runs; every other scene reproduces from its
-   file),
+3. reruns a few failures of every failure class and the worst scenes that did not fail
+   (:func:`kept_runs`, at most ``max_kept_runs``) to keep their run directories (the
+   simulation is deterministic, so they are the same runs; every other scene reproduces
+   from its file),
 4. writes the tables and the page (escort.campaign.page).
 
 Executors: an embedded ``distributed.LocalCluster`` with one single-threaded worker process
@@ -43,7 +43,7 @@ from escort.errors import EscortError
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["CampaignRun", "executor", "run_campaign"]
+__all__ = ["CampaignRun", "Executor", "executor", "kept_runs", "run_campaign"]
 
 #: Environment of the worker processes: numpy's BLAS single-threaded, one scene per core.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -69,9 +69,9 @@ class Executor(Protocol):
     def map_unordered(
         self, fn: Callable[[Item], Out], items: Iterable[Item]
     ) -> Iterator[tuple[Item, Out | BaseException]]:
-        """``(item, fn(item))`` for every item, in the order they finish; an exception that
-        killed the task's worker in place of its result (a task's own exceptions are its
-        business: campaign tasks return records)."""
+        """``(item, fn(item))`` for every item, in the order they finish; in place of the
+        result, the exception the task raised or that killed its worker (campaign tasks
+        return records, so this is a bug or a lost worker, recorded as a crash)."""
         ...
 
 
@@ -82,7 +82,11 @@ class _Serial:
         self, fn: Callable[[Item], Out], items: Iterable[Item]
     ) -> Iterator[tuple[Item, Out | BaseException]]:
         for item in items:
-            yield item, fn(item)
+            try:
+                out: Out | BaseException = fn(item)
+            except Exception as exc:  # as a Dask future's result() raises it
+                out = exc
+            yield item, out
 
 
 class _Dask:
@@ -102,7 +106,7 @@ class _Dask:
                 item = futures[future]
                 try:
                     yield item, future.result()
-                except Exception as exc:  # a worker died under the task (KilledWorker...)
+                except Exception as exc:  # the task raised, or its worker died (KilledWorker)
                     yield item, exc
         finally:
             for future in futures:
@@ -176,17 +180,30 @@ def _generation(store: CampaignStore, campaign: Campaign, ex: Executor, progress
             store.write_scene(scene.stem, scene.text, scene.files, scene.params)
         else:
             failed += 1
-            store.write_result(
-                {
-                    "stem": scene_stem(job[3]),
-                    "params": {"family": job[1], "seed": job[2], "index": job[3]},
-                    "status": "rejected",
-                    "categories": ["generator: no draw inside the envelope"],
-                    "error": str(scene),
-                }
-            )
+            store.write_result(_generator_record(job, scene))
         progress.update(task, advance=1, failed=failed)
     return len(missing)
+
+
+def _generator_record(job: GenerationJob, why: str | BaseException) -> dict[str, Any]:
+    """The record of a scene the generator did not write: no draw inside the envelope
+    (``why`` the generator's message), or the generator itself failed (an exception)."""
+    _, family, seed, index, _ = job
+    record: dict[str, Any] = {
+        "stem": scene_stem(index),
+        "params": {"family": family, "seed": seed, "index": index},
+    }
+    if isinstance(why, BaseException):
+        return record | {
+            "status": "crashed",
+            "categories": ["generator crash"],
+            "error": f"the generator failed: {type(why).__name__}: {why}",
+        }
+    return record | {
+        "status": "rejected",
+        "categories": ["generator: no draw inside the envelope"],
+        "error": why,
+    }
 
 
 def _tally(record: dict[str, Any], counts: dict[str, int]) -> None:
@@ -236,17 +253,26 @@ def _runs(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Prog
 KEPT_STATUSES = ("collision", "diverged", "lost control")
 
 
-def _keep_worst(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
-    """Phase 3: run directories of the worst scenes (escort.campaign.results.worst) and of
-    a few failures per class; what workers that cannot see the directory do not write is
-    run here."""
+def kept_runs(records: list[dict[str, Any]], campaign: Campaign) -> list[str]:
+    """The scenes whose run directories a campaign keeps: up to ``keep_per_class`` failures
+    of each failure class (escort.campaign.results.kept_failures), then the worst scenes
+    that did not fail (escort.campaign.results.worst), at most ``max_kept_runs`` in all
+    (failures first: they are what the page explains)."""
     from escort.campaign.results import kept_failures, worst
 
+    failures = [r for r in records if r["status"] in KEPT_STATUSES]
+    chosen = kept_failures(failures, campaign.keep_per_class)
+    chosen += worst(records, campaign.keep_worst)
+    stems = list(dict.fromkeys(r["stem"] for r in chosen))
+    return stems[: campaign.max_kept_runs]
+
+
+def _keep_worst(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
+    """Phase 3: run directories of the failures and worst scenes :func:`kept_runs` picks;
+    what workers that cannot see the directory do not write is run here."""
     records = {r["stem"]: r for r in store.records()}
-    chosen = worst(list(records.values()), campaign.keep_worst)
-    failures = [r for r in records.values() if r["status"] in KEPT_STATUSES]
-    chosen += kept_failures(failures, campaign.keep_per_class)
-    wanted = {r["stem"]: r for r in chosen if not r.get("run_dir")}
+    chosen = kept_runs(list(records.values()), campaign)
+    wanted = {stem: records[stem] for stem in chosen if not records[stem].get("run_dir")}
     task = progress.add_task("keeping runs", total=len(wanted), failed="-", collisions="-")
     tasks = []
     for stem in sorted(wanted):

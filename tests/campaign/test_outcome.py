@@ -129,3 +129,31 @@ def test_worst_and_kept_failures():
     failures.append(rec("g", "diverged", 0.2, 0, ["divergence: singularity"]))
     kept = kept_failures(failures, 2)
     assert [r["stem"] for r in kept] == ["f0", "f1", "g"]
+
+
+def test_kept_runs_put_failures_first_and_stop_at_the_cap():
+    from escort.campaign.envelope import FAMILIES
+    from escort.campaign.execute import kept_runs
+    from escort.campaign.spec import Campaign
+
+    def rec(stem, status, clearance, categories=()):
+        summary = {"min_clearance_m": clearance, "rms_projected_position_error_m": 0.01}
+        return {"stem": stem, "status": status, "categories": list(categories), "summary": summary}
+
+    records = [rec(f"ok{i}", "ok", 0.1 * i) for i in range(1, 6)]
+    hits = [[f"collision: tool / sphere {i}"] for i in range(3)]
+    records += [rec(f"f{i}", "collision", -0.1, hits[i]) for i in range(3)]
+    records.append(rec("lost", "lost control", 0.3, ["lost control"]))
+    records.append(rec("slow", "timeout", 0.3, ["timeout"]))  # nothing to keep: no run
+
+    def campaign(**kept):
+        return Campaign("feasible", FAMILIES["feasible"], 10, 0, 1.0, **kept)
+
+    everything = kept_runs(records, campaign(keep_worst=2, keep_per_class=1, max_kept_runs=50))
+    assert everything == ["f0", "lost", "ok1", "ok2"]  # one collision per class "sphere"
+    assert kept_runs(records, campaign(keep_worst=2, keep_per_class=1, max_kept_runs=3)) == [
+        "f0",
+        "lost",
+        "ok1",
+    ]
+    assert kept_runs(records, campaign(keep_worst=2, keep_per_class=1, max_kept_runs=0)) == []
