@@ -350,9 +350,7 @@ def _surface(rng: np.random.Generator, kind: str, plan: Plan) -> tuple[Table, li
 def _trap(rng: np.random.Generator, plan: Plan, k: int) -> tuple[Table, Table]:
     """A U of three thin boxes about the reference at sample k, open towards the follower."""
     p = plan.reference[k]
-    out = p - plan.follower.capsules(plan.q0)[0, 0]
-    out[2] = 0.0
-    x = out / max(np.linalg.norm(out), 1e-9)  # from the follower's base to the trap
+    x = _away_from_base(plan, p)  # from the follower's base to the trap
     R = np.column_stack([x, np.cross([0.0, 0.0, 1.0], x), [0.0, 0.0, 1.0]])
     width, depth, wall = rng.uniform(0.18, 0.3), rng.uniform(0.2, 0.3), 0.03
     boxes = [
@@ -374,6 +372,14 @@ def _trap(rng: np.random.Generator, plan: Plan, k: int) -> tuple[Table, Table]:
     ]
     motion = {"kind": "static", "position": _vec(p), "rotation_deg": _vec(np.rad2deg(_rotvec(R)))}
     return {"kind": "union", "shapes": boxes}, motion
+
+
+def _away_from_base(plan: Plan, p: np.ndarray) -> np.ndarray:
+    """The horizontal unit vector from the follower's base towards ``p`` (x above it)."""
+    out = p - plan.follower.capsules(plan.q0)[0, 0]
+    out[2] = 0.0
+    norm = float(np.linalg.norm(out))
+    return out / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
 
 
 def _passage(rng: np.random.Generator, plan: Plan, k: int) -> tuple[Table, Table]:
@@ -466,9 +472,12 @@ def draw_obstacles(
         motions.append(motion_kind)
         aims.append(aim)
         speeds.append(speed)
-    out += _stress(rng, env, plan)
+    structures, structure_speeds = _stress(rng, env, plan)
+    out += structures
+    speeds += structure_speeds
     params = {
         "n_obstacles": len(out),
+        "structures": ";".join(o["name"] for o in structures),
         "n_moving": sum(s > 0 for s in speeds),
         "n_aimed": sum(a != "none" for a in aims),
         "max_obstacle_speed_mps": max(speeds, default=0.0),
@@ -508,27 +517,83 @@ def _one(
     return table, speed, aim, motion_kind, kind
 
 
-def _stress(rng: np.random.Generator, env: Envelope, plan: Plan) -> list[Table]:
-    """The stress family's structures: a reference inside an obstacle, a U trap, a slit."""
-    out: list[tuple[str, Table, Table]] = []
-    k = int(rng.integers(len(plan.times) // 3, len(plan.times) - 1))
-    if rng.uniform() < env.reference_inside:
-        shape = _primitive(
-            rng, str(rng.choice(("sphere", "box", "ellipsoid"))), rng.uniform(0.08, 0.2)
-        )
-        out.append(
-            ("reference inside", shape, {"kind": "static", "position": _vec(plan.reference[k])})
-        )
-    if rng.uniform() < env.trap:
-        out.append(("U trap", *_trap(rng, plan, k)))
-    if rng.uniform() < env.passage:
-        out.append(("narrow passage", *_passage(rng, plan, k)))
+#: Distances [m] from which a stress structure that cannot stand in place from the start
+#: may glide in (the nearest whose start is clear of the follower and whose speed is in the
+#: envelope).
+ARRIVAL_DISTANCES = (0.6, 1.0, 1.5, 2.0)
+
+
+def _structure(rng: np.random.Generator, name: str, plan: Plan, k: int) -> tuple[Table, Table]:
+    """(shape, motion) tables of a stress structure about the reference at sample k."""
+    if name == "reference inside":
+        kind = str(rng.choice(("sphere", "box", "ellipsoid")))
+        shape = _primitive(rng, kind, float(rng.uniform(0.08, 0.2)))
+        return shape, {"kind": "static", "position": _vec(plan.reference[k])}
+    if name == "U trap":
+        return _trap(rng, plan, k)
+    return _passage(rng, plan, k)
+
+
+def _arriving(
+    env: Envelope, plan: Plan, k: int, shape: Table, motion: Table
+) -> tuple[Table, float] | None:
+    """The structure ``shape`` gliding into its place ``motion`` (static) by plan sample k
+    from beyond it (away from the follower's base), over the nearest of
+    :data:`ARRIVAL_DISTANCES` whose start passes the envelope's check; (motion, its peak
+    speed [m/s]), or None if none does or it would be faster than the envelope allows."""
+    t_k = float(plan.times[k])
+    if t_k <= 0.0:
+        return None
+    final = np.asarray(motion["position"], float)
+    away = _away_from_base(plan, final)
+    body = shape_from_table(shape, "shape")
+    radius = float(body.bounding_sphere()[1])
+    for distance in ARRIVAL_DISTANCES:
+        glide = {
+            "kind": "waypoints",
+            "points": [_vec(final + distance * away), _vec(final)],
+            "times": [0.0, t_k],
+            "rotation_deg": motion.get("rotation_deg", [0.0, 0.0, 0.0]),
+        }
+        moving = motion_from_table(glide, "motion")
+        speed = _peak_speed(moving, radius, plan.duration)
+        if speed > env.max_speed_mps:
+            return None  # the farther starts are faster still
+        try:
+            _check(env, plan, Obstacle(body, moving), speed, [])
+        except Rejected:
+            continue
+        return glide, speed
+    return None
+
+
+def _stress(rng: np.random.Generator, env: Envelope, plan: Plan) -> tuple[list[Table], list[float]]:
+    """The stress family's structures: a reference inside an obstacle, a U trap, a slit,
+    each with its chance, about the reference at one random sample of the last two thirds
+    of the run: standing there from the start where the follower starts clear of it, else
+    gliding in from beyond by that time (:func:`_arriving`; the reference stays close to
+    where it starts, so most do); the tables and their peak speeds [m/s]. A structure that
+    can do neither is left out."""
     kept: list[Table] = []
-    for name, shape, motion in out:
+    speeds: list[float] = []
+    k = int(rng.integers(len(plan.times) // 3, len(plan.times) - 1))
+    for name, chance in (
+        ("reference inside", env.reference_inside),
+        ("U trap", env.trap),
+        ("narrow passage", env.passage),
+    ):
+        if not rng.uniform() < chance:
+            continue
+        shape, motion = _structure(rng, name, plan, k)
         obstacle = Obstacle(shape_from_table(shape, "shape"), motion_from_table(motion, "motion"))
+        speed = 0.0
         try:
             _check(env, plan, obstacle, 0.0, [])
         except Rejected:
-            continue  # it would touch the follower at the start: leave it out
+            arriving = _arriving(env, plan, k, shape, motion)
+            if arriving is None:
+                continue
+            motion, speed = arriving
         kept.append({"name": name, "shape": shape, "motion": motion})
-    return kept
+        speeds.append(speed)
+    return kept, speeds

@@ -118,8 +118,49 @@ def test_the_command_in_a_scene_header_writes_the_same_file(scenes, tmp_path):
             assert (out / name).read_text() == text
 
 
+def test_stress_scenes_are_accepted_and_inside_their_envelope(tmp_path):
+    env = FAMILIES["stress"]
+    for index in range(2):
+        scene = generate_scene(env, "stress", 5, index, 1.0)
+        for name, text in scene.files.items():
+            (tmp_path / name).write_text(text)
+        path = tmp_path / f"{scene.stem}.toml"
+        path.write_text(scene.text)
+        sim = Simulation(load_scenario(path))
+        assert not sim.start.contacts
+        assert not sim.start.outside_limits
+        drawn = tomllib.loads(scene.text)["obstacles"]
+        assert len(drawn) >= env.obstacles[0]
+        assert scene.params["max_obstacle_speed_mps"] <= env.max_speed_mps * (1 + 1e-9)
+
+
 def test_a_scene_too_short_for_the_plan_is_refused():
     from escort.errors import EscortError
 
     with pytest.raises(EscortError, match=r"at least 0\.1 s"):
         generate_scene(FAMILIES["feasible"], "feasible", 5, 0, 0.05)
+
+
+def test_stress_structures_stand_clear_or_glide_in_and_never_start_in_contact(tmp_path):
+    """Traps, slits and obstacles on the reference, all asked for: each is in the scene,
+    standing from the start or gliding in by its time (the reference stays close to where
+    the follower starts), within the family's speed, and escort's pre-flight check passes."""
+    always = {"reference_inside": 1.0, "trap": 1.0, "passage": 1.0, "obstacles": [0, 0]}
+    env = Envelope(**(FAMILIES["stress"].model_dump() | always))
+    scene = generate_scene(env, "stress", 5, 0, 2.0)
+    drawn = {o["name"]: o for o in tomllib.loads(scene.text)["obstacles"]}
+    assert set(drawn) == {"reference inside", "U trap", "narrow passage"}
+    assert scene.params["structures"] == "reference inside;U trap;narrow passage"
+    for o in drawn.values():
+        motion = o["motion"]
+        assert motion["kind"] in ("static", "waypoints")
+        if motion["kind"] == "waypoints":  # at rest in its place from its arrival on
+            assert 0.0 < motion["times"][-1] <= 2.0
+    assert scene.params["max_obstacle_speed_mps"] <= env.max_speed_mps
+    for name, text in scene.files.items():
+        (tmp_path / name).write_text(text)
+    path = tmp_path / f"{scene.stem}.toml"
+    path.write_text(scene.text)
+    sim = Simulation(load_scenario(path))
+    assert not sim.start.contacts
+    assert not sim.start.outside_limits
