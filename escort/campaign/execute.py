@@ -6,10 +6,10 @@
 2. runs the scenes without a result (each a task: escort.campaign.worker.run_scene),
    writing each record as it arrives, under a progress bar (done, failed, collisions so
    far, ETA),
-3. reruns the worst scenes that did not fail and a few failures of every failure class
-   (escort.campaign.results.kept_failures) to keep their run directories (the simulation
-   is deterministic, so they are the same runs; every other scene reproduces from its
-   file),
+3. reruns a few failures of every failure class and the worst scenes that did not fail
+   (:func:`kept_runs`, at most ``max_kept_runs``) to keep their run directories (the
+   simulation is deterministic, so they are the same runs; every other scene reproduces
+   from its file),
 4. writes the tables and the page (escort.campaign.page).
 
 Executors: an embedded ``distributed.LocalCluster`` with one single-threaded worker process
@@ -27,18 +27,23 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from escort import __version__
+from escort.campaign.envelope import Envelope
 from escort.campaign.generator import GeneratedScene, generate_scene, scene_stem
 from escort.campaign.spec import Campaign
 from escort.campaign.store import CampaignStore
 from escort.campaign.worker import SceneTask, run_scene
 from escort.errors import EscortError
 
-__all__ = ["CampaignRun", "executor", "run_campaign"]
+if TYPE_CHECKING:
+    from distributed import Client
+
+__all__ = ["CampaignRun", "Executor", "executor", "kept_runs", "run_campaign"]
 
 #: Environment of the worker processes: numpy's BLAS single-threaded, one scene per core.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -54,31 +59,54 @@ class CampaignRun:
     page: Path
 
 
+Item = TypeVar("Item")
+Out = TypeVar("Out")
+
+
+class Executor(Protocol):
+    """Where a campaign's tasks run."""
+
+    def map_unordered(
+        self, fn: Callable[[Item], Out], items: Iterable[Item]
+    ) -> Iterator[tuple[Item, Out | BaseException]]:
+        """``(item, fn(item))`` for every item, in the order they finish; in place of the
+        result, the exception the task raised or that killed its worker (campaign tasks
+        return records, so this is a bug or a lost worker, recorded as a crash)."""
+        ...
+
+
 class _Serial:
     """Tasks one after another in this process."""
 
-    def map_unordered(self, fn: Callable, items: Iterable) -> Iterator:
+    def map_unordered(
+        self, fn: Callable[[Item], Out], items: Iterable[Item]
+    ) -> Iterator[tuple[Item, Out | BaseException]]:
         for item in items:
-            yield item, fn(item)
+            try:
+                out: Out | BaseException = fn(item)
+            except Exception as exc:  # as a Dask future's result() raises it
+                out = exc
+            yield item, out
 
 
 class _Dask:
     """Tasks on a ``distributed`` client, yielded as they finish."""
 
-    def __init__(self, client) -> None:
+    def __init__(self, client: Client) -> None:
         self.client = client
 
-    def map_unordered(self, fn: Callable, items: Iterable) -> Iterator:
+    def map_unordered(
+        self, fn: Callable[[Item], Out], items: Iterable[Item]
+    ) -> Iterator[tuple[Item, Out | BaseException]]:
         from distributed import as_completed
 
-        items = list(items)
         futures = {self.client.submit(fn, item, pure=False, retries=0): item for item in items}
         try:
             for future in as_completed(futures):
                 item = futures[future]
                 try:
                     yield item, future.result()
-                except Exception as exc:  # a worker died under the task (KilledWorker...)
+                except Exception as exc:  # the task raised, or its worker died (KilledWorker)
                     yield item, exc
         finally:
             for future in futures:
@@ -86,7 +114,9 @@ class _Dask:
 
 
 @contextlib.contextmanager
-def executor(scheduler: str | None = None, workers: int | None = None, serial: bool = False):
+def executor(
+    scheduler: str | None = None, workers: int | None = None, serial: bool = False
+) -> Iterator[Executor]:
     """The executor of the module docstring, torn down on exit."""
     if serial:
         yield _Serial()
@@ -112,7 +142,11 @@ def executor(scheduler: str | None = None, workers: int | None = None, serial: b
         yield _Dask(client)
 
 
-def _generate(job: tuple) -> GeneratedScene | str:
+#: A generation task: (envelope, family, seed, scene index, duration [s]).
+GenerationJob = tuple[Envelope, str, int, int, float]
+
+
+def _generate(job: GenerationJob) -> GeneratedScene | str:
     """A generation task: the scene, or why the envelope had no draw for it."""
     envelope, family, seed, index, duration = job
     try:
@@ -133,12 +167,12 @@ def _progress(console: Console, quiet: bool) -> Progress:
     )
 
 
-def _generation(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+def _generation(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
     """Phase 1: the scenes the directory does not hold yet."""
     missing = [i for i in range(campaign.n) if not store.has_scene(scene_stem(i))]
     task = progress.add_task("generating", total=len(missing), failed=0, collisions="-")
     failed = 0
-    jobs = [
+    jobs: list[GenerationJob] = [
         (campaign.envelope, campaign.family, campaign.seed, i, campaign.duration) for i in missing
     ]
     for job, scene in ex.map_unordered(_generate, jobs):
@@ -146,27 +180,40 @@ def _generation(store: CampaignStore, campaign: Campaign, ex, progress: Progress
             store.write_scene(scene.stem, scene.text, scene.files, scene.params)
         else:
             failed += 1
-            store.write_result(
-                {
-                    "stem": scene_stem(job[3]),
-                    "params": {"family": job[1], "seed": job[2], "index": job[3]},
-                    "status": "rejected",
-                    "categories": ["generator: no draw inside the envelope"],
-                    "error": str(scene),
-                }
-            )
+            store.write_result(_generator_record(job, scene))
         progress.update(task, advance=1, failed=failed)
     return len(missing)
 
 
-def _tally(record: dict, counts: dict) -> None:
+def _generator_record(job: GenerationJob, why: str | BaseException) -> dict[str, Any]:
+    """The record of a scene the generator did not write: no draw inside the envelope
+    (``why`` the generator's message), or the generator itself failed (an exception)."""
+    _, family, seed, index, _ = job
+    record: dict[str, Any] = {
+        "stem": scene_stem(index),
+        "params": {"family": family, "seed": seed, "index": index},
+    }
+    if isinstance(why, BaseException):
+        return record | {
+            "status": "crashed",
+            "categories": ["generator crash"],
+            "error": f"the generator failed: {type(why).__name__}: {why}",
+        }
+    return record | {
+        "status": "rejected",
+        "categories": ["generator: no draw inside the envelope"],
+        "error": why,
+    }
+
+
+def _tally(record: dict[str, Any], counts: dict[str, int]) -> None:
     if record["status"] != "ok":
         counts["failed"] += 1
     if record["status"] == "collision":
         counts["collisions"] += 1
 
 
-def _crash_record(task: SceneTask, exc: BaseException) -> dict:
+def _crash_record(task: SceneTask, exc: BaseException) -> dict[str, Any]:
     return {
         "stem": task.stem,
         "params": task.params,
@@ -176,26 +223,29 @@ def _crash_record(task: SceneTask, exc: BaseException) -> dict:
     }
 
 
-def _runs(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
+def _runs(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
     """Phase 2: every scene without a record, streamed into results/."""
     stems = [scene_stem(i) for i in range(campaign.n)]
     todo = [s for s in stems if store.has_scene(s) and not store.has_result(s)]
     counts = {"failed": 0, "collisions": 0}
-    for record in store.records():
-        _tally(record, counts)
-    task = progress.add_task("running", total=len(todo), **counts)
+    for finished in store.records():
+        _tally(finished, counts)
+    task = progress.add_task(
+        "running", total=len(todo), failed=counts["failed"], collisions=counts["collisions"]
+    )
     tasks = []
     for stem in todo:
         text, extra, params = store.read_scene(stem)
         tasks.append(
             SceneTask(stem, text, extra, params, campaign.timeout_s, "never", str(store.runs))
         )
-    for scene_task, record in ex.map_unordered(run_scene, tasks):
-        if isinstance(record, BaseException):
-            record = _crash_record(scene_task, record)
+    for scene_task, returned in ex.map_unordered(run_scene, tasks):
+        record = (
+            _crash_record(scene_task, returned) if isinstance(returned, BaseException) else returned
+        )
         store.write_result(record)
         _tally(record, counts)
-        progress.update(task, advance=1, **counts)
+        progress.update(task, advance=1, failed=counts["failed"], collisions=counts["collisions"])
     return len(todo)
 
 
@@ -203,17 +253,26 @@ def _runs(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> i
 KEPT_STATUSES = ("collision", "diverged", "lost control")
 
 
-def _keep_worst(store: CampaignStore, campaign: Campaign, ex, progress: Progress) -> int:
-    """Phase 3: run directories of the worst scenes (escort.campaign.results.worst) and of
-    a few failures per class; what workers that cannot see the directory do not write is
-    run here."""
+def kept_runs(records: list[dict[str, Any]], campaign: Campaign) -> list[str]:
+    """The scenes whose run directories a campaign keeps: up to ``keep_per_class`` failures
+    of each failure class (escort.campaign.results.kept_failures), then the worst scenes
+    that did not fail (escort.campaign.results.worst), at most ``max_kept_runs`` in all
+    (failures first: they are what the page explains)."""
     from escort.campaign.results import kept_failures, worst
 
+    failures = [r for r in records if r["status"] in KEPT_STATUSES]
+    chosen = kept_failures(failures, campaign.keep_per_class)
+    chosen += worst(records, campaign.keep_worst)
+    stems = list(dict.fromkeys(r["stem"] for r in chosen))
+    return stems[: campaign.max_kept_runs]
+
+
+def _keep_worst(store: CampaignStore, campaign: Campaign, ex: Executor, progress: Progress) -> int:
+    """Phase 3: run directories of the failures and worst scenes :func:`kept_runs` picks;
+    what workers that cannot see the directory do not write is run here."""
     records = {r["stem"]: r for r in store.records()}
-    chosen = worst(list(records.values()), campaign.keep_worst)
-    failures = [r for r in records.values() if r["status"] in KEPT_STATUSES]
-    chosen += kept_failures(failures, campaign.keep_per_class)
-    wanted = {r["stem"]: r for r in chosen if not r.get("run_dir")}
+    chosen = kept_runs(list(records.values()), campaign)
+    wanted = {stem: records[stem] for stem in chosen if not records[stem].get("run_dir")}
     task = progress.add_task("keeping runs", total=len(wanted), failed="-", collisions="-")
     tasks = []
     for stem in sorted(wanted):
