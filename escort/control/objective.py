@@ -42,6 +42,37 @@ def _vee(A: np.ndarray) -> np.ndarray:
     return 0.5 * np.array([A[2, 1] - A[1, 2], A[0, 2] - A[2, 0], A[1, 0] - A[0, 1]])
 
 
+def look_frame(
+    z: np.ndarray, dz: np.ndarray, ddz: np.ndarray, up: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera frame R = [x, y, z] with optical axis the unit vector ``z`` and x = z x up
+    normalized (horizontal), y = z x x, with its world angular velocity and acceleration
+    (omega, domega) from z's first and second time derivatives ``dz``, ``ddz``:
+    omega = vee(R' R^T), domega = vee((R'' - [omega]x^2 R) R^T). Raises
+    :class:`ControlError` when z is parallel to ``up`` (the roll is undefined)."""
+    # x = n(c) with c = z x up; derivatives of the normalization n(c) = c / |c|
+    c, dc, ddc = cross3(z, up), cross3(dz, up), cross3(ddz, up)
+    norm = float(np.linalg.norm(c))
+    if norm < 1e-9:
+        raise ControlError("look_at: the optical axis is parallel to 'up'; roll undefined")
+    x = c / norm
+    P = np.eye(3) - np.outer(x, x)
+    dx = P @ dc / norm
+    dnorm = float(x @ dc)
+    dP = -(np.outer(dx, x) + np.outer(x, dx))
+    ddx = (dP @ dc + P @ ddc) / norm - (P @ dc) * dnorm / norm**2
+    y = cross3(z, x)
+    dy = cross3(dz, x) + cross3(z, dx)
+    ddy = cross3(ddz, x) + 2.0 * cross3(dz, dx) + cross3(z, ddx)
+    R = np.column_stack([x, y, z])
+    dR = np.column_stack([dx, dy, dz])
+    ddR = np.column_stack([ddx, ddy, ddz])
+    omega = _vee(dR @ R.T)
+    W = skew3(omega)
+    domega = _vee((ddR - W @ W @ R) @ R.T)
+    return R, omega, domega
+
+
 class Objective(ABC):
     """Maps the leader's tool motion to the follower's reference (6.2)."""
 
@@ -164,27 +195,7 @@ class LookAt(Objective):
             ddu = cross3(dw, u) + cross3(w, du)
         else:
             u, du, ddu = self.direction, np.zeros(3), np.zeros(3)
-        z, dz, ddz = -u, -du, -ddu
-        # x = n(c) with c = z x up; derivatives of the normalization n(c) = c / |c|
-        c, dc, ddc = cross3(z, up), cross3(dz, up), cross3(ddz, up)
-        norm = float(np.linalg.norm(c))
-        if norm < 1e-9:
-            raise ControlError("look_at: the optical axis is parallel to 'up'; roll undefined")
-        x = c / norm
-        P = np.eye(3) - np.outer(x, x)
-        dx = P @ dc / norm
-        dnorm = float(x @ dc)
-        dP = -(np.outer(dx, x) + np.outer(x, dx))
-        ddx = (dP @ dc + P @ ddc) / norm - (P @ dc) * dnorm / norm**2
-        y = cross3(z, x)
-        dy = cross3(dz, x) + cross3(z, dx)
-        ddy = cross3(ddz, x) + 2.0 * cross3(dz, dx) + cross3(z, ddx)
-        R = np.column_stack([x, y, z])
-        dR = np.column_stack([dx, dy, dz])
-        ddR = np.column_stack([ddx, ddy, ddz])
-        omega = _vee(dR @ R.T)
-        W = skew3(omega)
-        domega = _vee((ddR - W @ W @ R) @ R.T)
+        R, omega, domega = look_frame(-u, -du, -ddu, up)
         return MovingFrame(
             x=leader_tool.x + s * u,
             R=R,
