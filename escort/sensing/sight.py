@@ -48,7 +48,7 @@ from escort.geometry import Obstacle
 from escort.geometry.exact import to_coal
 from escort.robots.model import Robot
 from escort.sensing.coal_pairs import prefixed_copy, segment_frame
-from escort.spatial import frame_with_z
+from escort.spatial import MovingFrame, frame_with_z
 
 __all__ = ["Camera", "Sight", "SightContacts", "SightLines", "Target"]
 
@@ -144,7 +144,9 @@ class SightContacts(NamedTuple):
     ``normal`` (P, 3) unit, from the body to the segment; ``lam`` (P,) the witness's place
     on the whole camera-to-target segment (0 at the camera, 1 at the target);
     ``target_end`` (P,) bool: the witness is the segment's end at the target; ``capsule``
-    (P,) the follower capsule of the column (-1 for obstacles and leader capsules).
+    (P,) the follower capsule of the column (-1 for obstacles and leader capsules);
+    ``other_velocity`` (P, 3) [m/s] the velocity of the body's witness (zero for static
+    obstacles and the follower's own capsules).
     """
 
     target: np.ndarray
@@ -156,6 +158,7 @@ class SightContacts(NamedTuple):
     lam: np.ndarray
     target_end: np.ndarray
     capsule: np.ndarray
+    other_velocity: np.ndarray
 
 
 class Sight(NamedTuple):
@@ -223,7 +226,7 @@ class SightLines:
         self.follower, self.leader = follower, leader
         self.nq_f = follower.nq
         model = follower.model
-        leader_offset = model.njoints - 1
+        leader_offset = self._leader_offset = model.njoints - 1
         if leader is not None:
             model = pin.appendModel(
                 model, prefixed_copy(leader.model, "leader/"), 0, pin.SE3.Identity()
@@ -285,6 +288,8 @@ class SightLines:
         leader's capsules (on its joints, after the follower's) and the follower's."""
         bodies: list[tuple[int, int]] = []
         self._moving: list[tuple[int, np.ndarray, np.ndarray, Obstacle]] = []
+        self._moving_columns: dict[int, Obstacle] = {}
+        self._states: dict[int, MovingFrame] = {}  # this instant's moving obstacle states
         for j, obstacle in enumerate(obstacles):
             bodies.extend((g, j) for g in self._add_obstacle(j, obstacle))
         robots = [] if self.leader is None else [("leader", self.leader, leader_offset, self.M)]
@@ -386,6 +391,7 @@ class SightLines:
             )
             if obstacle.motion.moving:
                 self._moving.append((g, R0, p0, obstacle))
+                self._moving_columns[j] = obstacle
             ids.append(g)
         return ids
 
@@ -437,11 +443,14 @@ class SightLines:
         q_leader: np.ndarray | None,
         T_reference: np.ndarray | None = None,
         reach: float = 0.0,
+        leader_velocities: np.ndarray | None = None,
     ) -> Sight:
         """The :class:`Sight` at time ``t`` [s] for the follower's tool pose ``T_tool`` (its
         configuration ``q_follower``) and the leader's ``q_leader``; ``T_reference`` the
         follower's reference tool pose (its viewpoint's feasibility is measured);
-        ``reach`` [m]: pairs this close have their witnesses read back (0: none)."""
+        ``reach`` [m]: pairs this close have their witnesses read back (0: none), with the
+        velocities of the bodies' witnesses (the leader's from ``leader_velocities``
+        (Kl, 2, 3) [m/s], its capsules' end-point velocities; zero if None)."""
         self.q[: self.nq_f] = q_follower
         if q_leader is not None:
             self.q[self.nq_f :] = q_leader
@@ -469,8 +478,12 @@ class SightLines:
                 a, b, _ = self._trimmed(c_ref, target_list[i])
                 self._place(self.reference_ids[i], self.reference_segments[i], a, b)
             self._place(self.reference_ids[-1], self.reference_segments[-1], c_ref, c_ref)
+        states = self._states
+        states.clear()
         for g, R0, p0, obstacle in self._moving:
-            state = obstacle.state(t)
+            state = states.get(id(obstacle))
+            if state is None:
+                state = states[id(obstacle)] = obstacle.state(t)
             self.gm.geometryObjects[g].placement = pin.SE3(state.R @ R0, state.R @ p0 + state.x)
         pin.updateGeometryPlacements(self.model, self.data, self.gm, self.gd)
         pin.computeDistances(self.gm, self.gd)
@@ -483,13 +496,14 @@ class SightLines:
         clear = np.all(clearance > 0.0, axis=1)
         angle, distance, in_view = self.camera.view(T_camera, targets)
         feasible = bool(np.all(d[self.n_sight_pairs : n] > 0.0)) if measure_reference else None
-        contacts = self._contacts(reach) if reach > 0.0 else None
+        contacts = self._contacts(reach, leader_velocities) if reach > 0.0 else None
         return Sight(
             T_camera, targets, clearance, clear, angle, distance, in_view, feasible, contacts
         )
 
-    def _contacts(self, reach: float) -> SightContacts:
-        """The sight pairs within ``reach`` [m], the nearest piece per target and column."""
+    def _contacts(self, reach: float, leader_velocities: np.ndarray | None) -> SightContacts:
+        """The sight pairs within ``reach`` [m], the nearest piece per target and column,
+        with the velocities of the bodies' witness points."""
         d = self._d
         best: dict[tuple[int, int], int] = {}
         for k in np.flatnonzero(d[: self.n_sight_pairs] <= reach).tolist():
@@ -510,6 +524,7 @@ class SightLines:
             np.empty(P),
             np.zeros(P, dtype=bool),
             np.full(P, -1, dtype=int),
+            np.zeros((P, 3)),
         )
         c = self._camera_point.tolist()
         first_follower = self.M + self.Kl
@@ -537,10 +552,38 @@ class SightLines:
             out.target_end[row] = end <= 1e-7
             if column >= first_follower:
                 out.capsule[row] = column - first_follower
+            elif column >= self.M and leader_velocities is not None and self.leader is not None:
+                k = column - self.M
+                out.other_velocity[row] = _axis_velocity(
+                    self._leader_segments(k), leader_velocities[k], p2, n, self.leader, k
+                )
+            elif column in self._moving_columns:
+                state = self._states[id(self._moving_columns[column])]
+                out.other_velocity[row] = state.v + np.cross(state.omega, np.array(p2) - state.x)
         return out
 
+    def _leader_segments(self, k: int) -> np.ndarray:
+        """(2, 3) [m] the leader capsule k's axis end points from the last kinematics."""
+        leader = self.leader
+        assert leader is not None
+        M = self.data.oMi[self._leader_offset + int(leader.capsule_joints[k])]
+        return leader.capsule_local_segments[k] @ M.rotation.T + M.translation
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    """Rows of v (P, 3) normalized (zero rows stay zero)."""
-    norm = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.divide(v, norm, out=np.zeros_like(v), where=norm > 0.0)
+
+def _axis_velocity(
+    segment: np.ndarray,
+    velocities: np.ndarray,
+    surface_point: list[float],
+    normal_to_segment: list[float],
+    robot: Robot,
+    k: int,
+) -> np.ndarray:
+    """Velocity [m/s] of the point of capsule k's axis under its witness ``surface_point``
+    (the surface point moved by the radius along the normal into the capsule), from the
+    axis end-point velocities (2, 3)."""
+    r = float(robot.capsule_radii[k])
+    axis_point = np.array(surface_point) - r * np.array(normal_to_segment)
+    a, u = segment[0], segment[1] - segment[0]
+    uu = float(u @ u)
+    s = 0.0 if uu <= 1e-24 else min(1.0, max(0.0, float((axis_point - a) @ u) / uu))
+    return velocities[0] + s * (velocities[1] - velocities[0])

@@ -249,3 +249,40 @@ def test_targets_on_leader_frames_and_in_the_world():
         SightLines(Camera(), [Target()], follower, None, obstacles)
     with pytest.raises(EscortError, match="near < far"):
         Camera(near=2.0, far=1.0)
+
+
+def test_witness_velocities_give_the_clearance_rate_of_moving_bodies():
+    """With the camera and a world target held still, each pair's clearance changes only by
+    its body's motion: d_dot = -n . v_body at the witness (n from the body to the segment).
+    Checked against central differences in time, the leader moving along q_l + t dq_l and
+    the balls along their motions."""
+    leader, follower, obstacles = scene()
+    fast = Obstacle(Sphere((0.0, 0.0, 0.0), 0.1), Circular((0.9, 0.9, 1.2), 0.2, 1.5), "fast")
+    obstacles = [*obstacles[:2], fast]
+    rng = np.random.default_rng(3)
+    checked = 0
+    for q_f, q_l, t in configurations(leader, follower, 10, seed=5):
+        dq_l = rng.uniform(-1.0, 1.0, 6)
+        T_tool = follower.fk(q_f)
+        target = Target("world", tuple(leader.fk(q_l)[:3, 3]))
+        lines = SightLines(Camera(), [target], follower, leader, obstacles)
+        v_caps = leader.evaluate(q_l, dq_l, dynamics=False).capsule_velocities()
+        sight = lines.measure(t, T_tool, q_f, q_l, reach=10.0, leader_velocities=v_caps)
+        assert sight.contacts is not None
+        h = 1e-6
+        later, earlier = (
+            lines.measure(t + s, T_tool, q_f, q_l + s * dq_l).clearance[0] for s in (h, -h)
+        )
+        measured = np.isfinite(sight.clearance[0])
+        rate = np.zeros(lines.n_columns)
+        rate[measured] = (later[measured] - earlier[measured]) / (2 * h)
+        for i in range(len(sight.contacts.distance)):
+            column = int(sight.contacts.column[i])
+            if column >= lines.M + lines.Kl or sight.contacts.distance[i] < 1e-3:
+                continue  # the follower's own links do not move here; contact is not smooth
+            if column < lines.M and isinstance(obstacles[column].shape, Box):
+                continue  # boxes: GJK's precision is below the difference's
+            expected = -sight.contacts.normal[i] @ sight.contacts.other_velocity[i]
+            assert rate[column] == pytest.approx(expected, abs=2e-5), column
+            checked += 1
+    assert checked > 20
