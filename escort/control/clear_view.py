@@ -57,6 +57,17 @@ zero at a depth of ``max_depth``: a line just cut by a passing forearm is pushed
 nearest way, a line deep inside an occluder that leaves no viewpoint nearby is left alone
 (the camera keeps its nominal viewpoint, and the occlusion is reported).
 
+**Letting go** (``max_angle``): the camera may leave its nominal viewpoint to keep the line
+clear only within a viewing freedom, the angle at the target between its viewing direction
+and the nominal one. A static occluder the leader's tool passes behind (a pillar) holds the
+line on the side it met it; when the tool has gone past, the nominal viewpoint is on the
+other side, and holding on would leave the camera pinned ever further off it (a local
+minimum of the fields, as a wall's for a link). Beyond ``max_angle`` the term lets go: no
+push, the camera returns to its nominal viewpoint by the shortest way, through the
+occluder's shadow (a short occlusion, reported), and the term holds again once the line
+has been blocked and is clear again (it crossed), or the camera is back within a tenth of
+``max_angle`` with a clear line (the occluder went away).
+
 **Aim** (``aim``): with the camera off its nominal viewpoint, the look-at orientation
 reference would point the camera past the target; :meth:`ClearView.aim` replaces the
 reference's orientation by the look-at frame from the camera's actual position (z_cam
@@ -68,6 +79,7 @@ the camera on its reference it is the nominal orientation.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -102,7 +114,10 @@ class ClearViewOutput(NamedTuple):
     ``W`` (6,) [m/s^2, rad/s^2] the push mapped to the end effector after the priority
     projection; ``W_free`` (6,) before it; ``force`` (P,) [m/s^2] the field per sight pair;
     ``constraints`` the number of collision pairs and joint limits it was projected against;
-    ``command`` the avoidance terms the follower law gets (the collision terms plus W).
+    ``command`` the avoidance terms the follower law gets (the collision terms plus W);
+    ``holding`` whether the term holds the line of sight (False: it has let go, module
+    docstring); ``view_angle`` [rad] the angle at the target between the camera's viewing
+    direction and the nominal one (0 without a nominal viewpoint).
     """
 
     W: np.ndarray
@@ -110,6 +125,8 @@ class ClearViewOutput(NamedTuple):
     force: np.ndarray
     constraints: int
     command: AvoidanceOutput
+    holding: bool = True
+    view_angle: float = 0.0
 
 
 def project_to_cone(w: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -189,7 +206,8 @@ class ClearView:
     ``joint_limits`` the avoidance law's joint-limit field, if any; ``up`` (3,) the look-at
     objective's up (the aimed frame's x is z x up); ``max_depth`` [m] the depth through an
     occluder at which the push has faded out; ``give_way`` turn the push across a moving
-    occluder's motion (module docstring).
+    occluder's motion; ``max_angle`` [rad] the viewing freedom, beyond which the term lets go
+    (module docstring). The let-go state makes the term stateful: one per run.
     """
 
     def __init__(
@@ -204,14 +222,19 @@ class ClearView:
         camera_rotation: np.ndarray | None = None,
         max_depth: float = 0.1,
         give_way: bool = True,
+        max_angle: float = math.inf,
     ) -> None:
         if field.max_force is None:
             raise ControlError("clear_view: the sight field needs a cap (max_force)")
         if not max_depth > 0.0:
             raise ControlError(f"clear_view: max_depth must be positive, got {max_depth}")
         self.field = field
+        if not max_angle > 0.0:
+            raise ControlError(f"clear_view: max_angle must be positive, got {max_angle}")
         self.max_depth = float(max_depth)
         self.give_way = bool(give_way)
+        self.max_angle = float(max_angle)
+        self.holding, self._blocked = True, False
         self.reach = field.rho0
         self.offset = np.zeros(3) if camera_offset is None else np.asarray(camera_offset, float)
         self.damping2 = float(damping) ** 2
@@ -258,15 +281,19 @@ class ClearView:
         collision: AvoidanceOutput,
         contacts: Contacts | None,
         orientation: OrientationError | None,
+        nominal_camera: np.ndarray | None = None,
     ) -> ClearViewOutput:
         """The term for the evaluated state ``kin`` and the step's ``sight`` (its contacts
         within the field's rho0), given the step's collision avoidance terms and contacts
-        (the term needs collision avoidance: no collision comes first) and the orientation
-        error (for F_o, 5.34)."""
+        (the term needs collision avoidance: no collision comes first), the orientation
+        error (for F_o, 5.34) and the nominal viewpoint ``nominal_camera`` (3,) [m] (the
+        camera's position at the objective's reference; None: never let go)."""
         sc = sight.contacts
         W_free = np.zeros(6)
         F = np.zeros(0)
-        if sc is not None and len(sc.distance):
+        angle = 0.0 if nominal_camera is None else self.angle_from(sight, nominal_camera)
+        holding = self._hold(sight, angle)
+        if holding and sc is not None and len(sc.distance):
             lever = np.maximum(1.0 - sc.lam, MIN_LEVER)
             F = self.magnitude(sc.distance / lever)  # at the camera, on the camera-side gap
             F[sc.target_end] = 0.0  # the target's surroundings: no lever there (docstring)
@@ -283,7 +310,36 @@ class ClearView:
             C = self._constraints(kin, contacts, collision)
             m = len(C)
             W = project_to_cone(W_free, C)
-        return ClearViewOutput(W, W_free, F, m, combine(collision, W, orientation))
+        command = combine(collision, W, orientation)
+        return ClearViewOutput(W, W_free, F, m, command, holding, angle)
+
+    @staticmethod
+    def angle_from(sight: Sight, nominal_camera: np.ndarray) -> float:
+        """The angle [rad] at the first target between the directions to the camera and to
+        the nominal viewpoint ``nominal_camera`` (3,) [m]."""
+        p = sight.targets[0]
+        a, b = sight.camera[:3, 3] - p, np.asarray(nominal_camera, dtype=float) - p
+        norms = float(np.linalg.norm(a) * np.linalg.norm(b))
+        if norms <= 0.0:
+            return 0.0
+        return math.acos(max(-1.0, min(1.0, float(a @ b) / norms)))
+
+    def _hold(self, sight: Sight, angle: float) -> bool:
+        """Whether the term holds the line of sight this step (module docstring: letting
+        go beyond ``max_angle``, holding again once the line has been blocked and is clear,
+        or the camera is back within a tenth of ``max_angle``)."""
+        if self.holding:
+            if angle > self.max_angle:
+                self.holding, self._blocked = False, False
+        elif not sight.all_clear:
+            self._blocked = True
+        elif self._blocked or angle <= 0.1 * self.max_angle:
+            self.holding = True
+        return self.holding
+
+    def reset(self) -> None:
+        """Forget the let-go state (a new run)."""
+        self.holding, self._blocked = True, False
 
     def magnitude(self, d: np.ndarray) -> np.ndarray:
         """The push [m/s^2] at sight clearances ``d`` (P,) [m]: the capped field (5.1) on a

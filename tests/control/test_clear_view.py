@@ -303,3 +303,44 @@ def test_combine_adds_the_push_to_both_loops():
     )
     np.testing.assert_allclose(out.projector @ W[:3], 0.0, atol=1e-12)
     assert combine(none, np.zeros(6), orientation) is none
+
+
+def test_letting_go_beyond_the_viewing_freedom_and_holding_again():
+    """The let-go state over a sequence of instants: held within max_angle; let go beyond
+    it (no push even with an occluder near the line); still let go while the camera heads
+    back with the line clear; held again once the line has been blocked and is clear (it
+    crossed the shadow), or once the camera is back within a tenth of max_angle."""
+    follower = kr16(base=FOLLOWER_BASE)
+    kin = follower.evaluate(follower.home, np.zeros(6))
+    error = tracking_error(kin, MovingFrame.at_rest(kin.R, kin.x))
+    base = Avoidance(DistanceField(0.02, 0.25), whole_robot=True, kd=16, kdo=16, dt=1e-3)
+    collision = base.compute(kin, Contacts.empty(), error)
+    cv = law(max_angle=np.deg2rad(40.0))
+    target = kin.x + 0.7 * kin.R[:, 2]
+
+    def step(angle_deg: float, clear: bool) -> bool:
+        camera = kin.T.copy()
+        sight = Sight(camera, target[None], np.zeros((1, 1)), np.array([clear]), np.zeros(1),
+                      np.ones(1), np.ones(1, bool), None, None)  # fmt: skip
+        a = np.deg2rad(angle_deg)
+        axis = kin.R[:, 0]
+        r = kin.x - target
+        turned = np.cos(a) * r + np.sin(a) * np.cross(axis, r) + (1 - np.cos(a)) * (axis @ r) * axis
+        out = cv.compute(kin, sight, collision, None, None, target + turned)
+        assert out.view_angle == pytest.approx(a, abs=1e-9)
+        return out.holding
+
+    assert [step(a, True) for a in (0.0, 20.0, 39.0)] == [True, True, True]
+    assert step(41.0, True) is False  # let go
+    assert [step(a, True) for a in (35.0, 20.0, 10.0)] == [False, False, False]
+    assert step(8.0, False) is False  # crossing the shadow
+    assert step(6.0, True) is True  # crossed: held again
+    assert step(45.0, True) is False
+    assert step(30.0, True) is False
+    assert step(3.9, True) is True  # back within a tenth of max_angle, the line clear
+    cv.reset()
+    assert cv.holding
+    never = law()  # no viewing freedom given: never lets go
+    sight = Sight(kin.T, target[None], np.zeros((1, 1)), np.ones(1, bool), np.zeros(1),
+                  np.ones(1), np.ones(1, bool), None, None)  # fmt: skip
+    assert never.compute(kin, sight, collision, None, None, kin.x - 2.0 * (target - kin.x)).holding
