@@ -40,7 +40,7 @@ def rows(text: str) -> dict[str, list[str]]:
 def test_every_log_key_is_documented_with_its_shape_and_unit():
     symbolic = Layout(
         nf="nf", Kf="Kf", nt="nf", nl="nl", Kl="Kl", M="M", Ke="Ke", Pm="Pm", Pj="Pj",
-        leader=True, world=True, tool=True,
+        leader=True, world=True, tool=True, Nt="Nt", Ps="Ps", camera=True, clear_view=True,
     )  # fmt: skip
     documented = rows(section(LOG_FORMAT, "`log.npz`"))
     for key in logged_keys(symbolic):
@@ -50,7 +50,13 @@ def test_every_log_key_is_documented_with_its_shape_and_unit():
 
 
 @pytest.fixture(
-    scope="module", params=["7.5-moving-spheres-elbow-up", "7.2-room-ttc", "6.7-elbow-hanging-box"]
+    scope="module",
+    params=[
+        "7.5-moving-spheres-elbow-up",
+        "7.2-room-ttc",
+        "6.7-elbow-hanging-box",
+        "ball-crossing",
+    ],
 )
 def real_run(request, tmp_path_factory):
     name = "6.7-elbow-hanging-box" if request.param == "6.7" else request.param
@@ -71,6 +77,8 @@ def test_what_a_real_run_writes_is_documented(real_run):
         assert f'"{key}"' in LOG_FORMAT, f"scene.json key {key!r} is not in docs/log-format.md"
     for key in scene["robots"]["follower"]:
         assert f'"{key}"' in LOG_FORMAT, f"scene.json robot key {key!r} is not documented"
+    for key in scene.get("camera", {}):
+        assert f"`{key}`" in LOG_FORMAT, f"scene.json camera key {key!r} is not documented"
     marker = json.loads((real_run.run_dir / ".escort-run").read_text())
     for key in marker:
         assert f"`{key}`" in LOG_FORMAT, f"marker key {key!r} is not documented"

@@ -56,7 +56,7 @@ __all__ = ["Camera", "Sight", "SightContacts", "SightLines", "Target"]
 class Target(NamedTuple):
     """A point the camera must see: ``offset`` (3,) [m] in the axes of ``frame``: ``"tool"``
     (the leader's tool frame), ``"world"``, or the name of a frame of the leader's model
-    (``escort info`` lists them; the KR16's are ``A1``...``A6``, ``flange``)."""
+    (the KR16's are ``A1``...``A6``, ``flange``; an unknown name is refused with the list)."""
 
     frame: str = "tool"
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from escort.control.avoidance import Avoidance
+from escort.control.clear_view import ClearView
 from escort.control.follower import FollowerController, TaskSpaceController
 from escort.control.joint_space import JointSpaceController
 from escort.control.leader import Leader
@@ -44,6 +45,7 @@ from escort.robots import ROBOTS
 from escort.robots.model import Robot
 from escort.sensing.bodies import FollowerBodies
 from escort.sensing.judge import ClearanceJudge
+from escort.sensing.sight import Camera, SightLines, Target
 from escort.sensing.world import World
 from escort.sim import schema
 from escort.sim.plant import Plant
@@ -51,9 +53,11 @@ from escort.sim.scenario import Scenario
 
 __all__ = [
     "AvoidanceParts",
+    "CameraParts",
     "LeaderParts",
     "Parts",
     "build",
+    "build_camera",
     "build_leader",
     "build_objective",
     "build_obstacles",
@@ -403,6 +407,87 @@ def build_controller(
         raise scenario.fail(["follower", "controller"], str(exc)) from exc
 
 
+# ---- the camera --------------------------------------------------------------------------------
+
+
+@dataclass
+class CameraParts:
+    """The follower's camera (``[camera]``): its ``spec``, the :class:`Camera`, the exact
+    ``lines`` of sight and the line-of-sight term ``law`` (None: measured only), with
+    ``aim`` (the orientation reference looks at the first target)."""
+
+    spec: schema.CameraSpec
+    camera: Camera
+    lines: SightLines
+    law: ClearView | None = None
+    aim: bool = False
+
+
+def build_camera(
+    scenario: Scenario,
+    follower: Robot,
+    leader: Robot | None,
+    obstacles: list[Obstacle],
+    avoidance: Avoidance | None,
+) -> CameraParts:
+    """The ``[camera]`` of the follower, its lines of sight and the line-of-sight term."""
+    spec = scenario.spec.camera
+    assert spec is not None
+    try:
+        camera = Camera(
+            spec.mount.matrix(),
+            horizontal_fov=np.deg2rad(spec.horizontal_fov_deg),
+            vertical_fov=np.deg2rad(spec.vertical_fov_deg),
+            near=spec.near,
+            far=spec.far,
+            camera_margin=spec.camera_margin,
+            target_margin=spec.target_margin,
+        )
+        targets = [Target(t.frame, (t.offset[0], t.offset[1], t.offset[2])) for t in spec.targets]
+        lines = SightLines(camera, targets, follower, leader, obstacles)
+    except EscortError as exc:
+        raise scenario.fail(["camera"], str(exc)) from exc
+    cv = spec.clear_view
+    if cv is None or not cv.enabled:
+        return CameraParts(spec, camera, lines)
+    if avoidance is None:
+        raise scenario.fail(
+            ["camera", "clear_view"],
+            "the line-of-sight term needs collision avoidance ([avoidance] or [[obstacles]]): "
+            "no collision comes before a clear view",
+        )
+    controller = scenario.spec.follower.controller
+    if not isinstance(controller, schema.TaskSpaceSpec):
+        raise scenario.fail(
+            ["camera", "clear_view"], "the line-of-sight term needs the task-space follower law"
+        )
+    objective = scenario.spec.objective
+    if cv.aim:
+        if not isinstance(objective, schema.LookAtSpec):
+            raise scenario.fail(["camera", "clear_view", "aim"], "aim needs a look_at [objective]")
+        if spec.targets[0].frame not in ("tool", "world"):
+            raise scenario.fail(
+                ["camera", "targets", 0, "frame"],
+                "aim looks at the first target, which must be on the leader's tool or in the world",
+            )
+    try:
+        law = ClearView(
+            DistanceField(cv.eta, cv.rho0, max_force=cv.max_force),
+            camera_offset=camera.mount[:3, 3],
+            camera_rotation=camera.mount[:3, :3],
+            damping=controller.damping,
+            priority=cv.priority,
+            joint_limits=avoidance.joint_limits,
+            up=np.asarray(objective.up) if isinstance(objective, schema.LookAtSpec) else None,
+            max_depth=cv.max_depth,
+            give_way=cv.give_way,
+            max_angle=np.deg2rad(cv.max_angle_deg),
+        )
+    except ControlError as exc:
+        raise scenario.fail(["camera", "clear_view"], str(exc)) from exc
+    return CameraParts(spec, camera, lines, law, aim=cv.aim)
+
+
 # ---- everything ------------------------------------------------------------------------------
 
 
@@ -433,7 +518,8 @@ class Parts:
     """The objects of one run, built from its scenario (:func:`build`).
 
     ``leader`` (with a leader) or ``reference`` (the follower's reference trajectory,
-    without one); ``avoidance`` with obstacles or ``[avoidance]``.
+    without one); ``avoidance`` with obstacles or ``[avoidance]``; ``camera`` with
+    ``[camera]``.
     """
 
     scenario: Scenario
@@ -446,6 +532,7 @@ class Parts:
     leader: LeaderParts | None = None
     reference: StaticReference | TrajectoryReference | None = None
     avoidance: AvoidanceParts | None = None
+    camera: CameraParts | None = None
 
 
 def build(scenario: Scenario) -> Parts:
@@ -479,6 +566,15 @@ def build(scenario: Scenario) -> Parts:
             scenario, follower, q0, obstacles, None if leader is None else leader.robot
         )
         avoidance = AvoidanceParts(av, world, build_avoidance(scenario, follower, av), judge)
+    camera = None
+    if spec.camera is not None:
+        camera = build_camera(
+            scenario,
+            follower,
+            None if leader is None else leader.robot,
+            obstacles,
+            None if avoidance is None else avoidance.law,
+        )
     plant = build_plant(scenario, "follower", follower)
     return Parts(
         scenario=scenario,
@@ -491,4 +587,5 @@ def build(scenario: Scenario) -> Parts:
         leader=leader,
         reference=reference,
         avoidance=avoidance,
+        camera=camera,
     )

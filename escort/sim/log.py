@@ -11,7 +11,8 @@ Shapes are per sample, in terms of the :class:`Layout` of the run: ``nf``/``nl``
 follower's and leader's joints, ``Kf``/``Kl`` their capsules, ``M`` obstacles, ``Ke`` the
 follower bodies the controller measures, ``Pm`` its measured columns (obstacles, then leader
 capsules when they are obstacles), ``Pj`` the judge's columns (obstacles, then every leader
-capsule), ``nt`` the task-space rows.
+capsule), ``nt`` the task-space rows, ``Nt`` the camera's targets and ``Ps`` the bodies its
+lines of sight are measured against (obstacles, leader capsules, follower capsules).
 """
 
 from __future__ import annotations
@@ -54,6 +55,10 @@ class Layout(NamedTuple):
     leader: bool = False
     world: bool = False
     tool: bool = False
+    Nt: int = 0
+    Ps: int = 0
+    camera: bool = False
+    clear_view: bool = False
 
     @classmethod
     def of(cls, sim: Any) -> Layout:
@@ -73,13 +78,22 @@ class Layout(NamedTuple):
                 Pj=sim.avoidance.judge.n_columns,
                 tool=sim.avoidance.judge.tool_row,
             )
+        camera = getattr(sim, "camera", None)
+        if camera is not None:
+            out = out._replace(
+                camera=True,
+                Nt=camera.lines.Nt,
+                Ps=camera.lines.n_columns,
+                clear_view=camera.law is not None,
+            )
         return out
 
 
 class Sample(NamedTuple):
     """What a logged sample is made of: the simulation, the step's index ``k`` and the step,
-    the exact clearance (an empty array without obstacles), the obstacles' states at t and
-    the wall time of the control computation [us]."""
+    the exact clearance (an empty array without obstacles), the obstacles' states at t,
+    the wall time of the control computation [us] and the camera's lines of sight (None
+    without a camera)."""
 
     sim: Any
     k: int
@@ -87,6 +101,7 @@ class Sample(NamedTuple):
     clearance: np.ndarray
     obstacles: list
     us: float
+    sight: Any = None
 
 
 _ZERO3 = np.zeros(3)
@@ -379,12 +394,134 @@ FIELDS: tuple[Field, ...] = (
         "its witness point on the obstacle's surface",
         "world",
     ),
+    _f(
+        "camera_position",
+        lambda L: (3,),
+        lambda s: s.sight.camera[:3, 3],
+        "m",
+        "the camera's position (the follower's tool pose times the mount)",
+        "camera",
+    ),
+    _f(
+        "camera_rotation",
+        lambda L: (3, 3),
+        lambda s: s.sight.camera[:3, :3].ravel(),
+        "-",
+        "the camera's orientation (z the optical axis, x the image's horizontal axis)",
+        "camera",
+    ),
+    _f(
+        "reference_camera_position",
+        lambda L: (3,),
+        lambda s: (
+            s.step.nominal_reference.T[:3, :3] @ s.sim.camera.camera.mount[:3, 3]
+            + s.step.nominal_reference.x
+        ),
+        "m",
+        "the nominal viewpoint: the camera's position at the objective's reference pose",
+        "camera",
+    ),
+    _f(
+        "target_position",
+        lambda L: (L.Nt, 3),
+        lambda s: s.sight.targets.ravel(),
+        "m",
+        "each target point the camera must see",
+        "camera",
+    ),
+    _f(
+        "line_of_sight_clearance",
+        lambda L: (L.Nt, L.Ps),
+        lambda s: s.sight.clearance.ravel(),
+        "m",
+        "exact distance (coal) from each target's sight segment to each obstacle, leader "
+        "capsule and follower capsule, negative where it passes through; +inf for the "
+        "bodies left out (the camera's mount, the target's own end) and when nothing is left "
+        "to occlude",
+        "camera",
+    ),
+    _f(
+        "line_of_sight_clear",
+        lambda L: (L.Nt,),
+        lambda s: s.sight.clear,
+        "bool",
+        "every clearance of the target's sight segment is positive",
+        "camera",
+        boolean=True,
+    ),
+    _f(
+        "target_in_view",
+        lambda L: (L.Nt,),
+        lambda s: s.sight.in_view,
+        "bool",
+        "the target is inside the field of view and the near-far range",
+        "camera",
+        boolean=True,
+    ),
+    _f(
+        "view_angle",
+        lambda L: (L.Nt,),
+        lambda s: s.sight.view_angle,
+        "rad",
+        "angle between the optical axis and the ray from the camera to the target",
+        "camera",
+    ),
+    _f(
+        "view_distance",
+        lambda L: (L.Nt,),
+        lambda s: s.sight.view_distance,
+        "m",
+        "distance from the camera to the target",
+        "camera",
+    ),
+    _f(
+        "reference_view_feasible",
+        lambda L: (),
+        lambda s: (bool(s.sight.reference_feasible),),
+        "bool",
+        "the nominal viewpoint (the camera at the objective's reference pose) saw every target "
+        "clear of every obstacle and leader capsule and stood outside them",
+        "camera",
+        boolean=True,
+    ),
+    _f(
+        "line_of_sight_push",
+        lambda L: (6,),
+        lambda s: s.step.clear_view.W,
+        "m/s^2, rad/s^2",
+        "the line-of-sight term mapped to the end effector (5.33), after the priority projection",
+        "clear_view",
+    ),
+    _f(
+        "line_of_sight_push_free",
+        lambda L: (6,),
+        lambda s: s.step.clear_view.W_free,
+        "m/s^2, rad/s^2",
+        "the same before the priority projection",
+        "clear_view",
+    ),
+    _f(
+        "line_of_sight_holding",
+        lambda L: (),
+        lambda s: (s.step.clear_view.holding,),
+        "bool",
+        "the line-of-sight term holds the line (false: it has let go beyond max_angle_deg)",
+        "clear_view",
+        boolean=True,
+    ),
 )
 
 
 def fields_of(layout: Layout) -> list[Field]:
     """The fields a run of this layout logs, in row order."""
-    present = {"run": True, "leader": layout.leader, "world": layout.world, "tool": layout.tool}
+    present = {
+        "run": True,
+        "leader": layout.leader,
+        "world": layout.world,
+        "tool": layout.tool,
+        "camera": layout.camera,
+        "clear_view": layout.clear_view,
+    }
     groups = {group for group, on in present.items() if on}
     measured = {"estimated_distance", "closest_robot_point", "closest_obstacle_point"}
     return [f for f in FIELDS if f.group in groups and not (f.key in measured and layout.Pm == 0)]
@@ -450,7 +587,8 @@ def _jacobian_measures(J: np.ndarray) -> dict[str, Any]:
 class LoggedKey(NamedTuple):
     """A key of ``log.npz`` as documented: per-sample ``shape``, ``unit``, ``meaning`` and
     the ``group`` of runs that have it (``run``: every run; ``leader``; ``world``: obstacles
-    or ``[avoidance]``; ``tool``: end-effector-only avoidance)."""
+    or ``[avoidance]``; ``tool``: end-effector-only avoidance; ``camera``: a ``[camera]``;
+    ``clear_view``: its line-of-sight term on)."""
 
     key: str
     shape: tuple

@@ -11,7 +11,10 @@ The walk of a step at t = k dt, each quantity computed once:
 
 then :meth:`Simulation.advance` integrates both plants over dt, and
 :meth:`Simulation.judge` measures the exact clearance (outside the timed control
-computation).
+computation). With a ``[camera]``, :meth:`Simulation.see` measures its lines of sight; with
+the line-of-sight term on, the step itself measures them (the term needs them), aims the
+orientation reference at the target and adds the term to what the follower law gets
+(:mod:`escort.control.clear_view`).
 """
 
 from __future__ import annotations
@@ -21,10 +24,12 @@ from typing import NamedTuple
 import numpy as np
 
 from escort.control.avoidance import AvoidanceOutput
+from escort.control.clear_view import ClearViewOutput
 from escort.control.follower import ControlOutput
 from escort.control.tracking import TrackingError, tracking_error
 from escort.robots.model import Kinematics
 from escort.sensing.contacts import Sensed
+from escort.sensing.sight import Sight
 from escort.sensing.world import World
 from escort.sim.build import LeaderParts, Parts, build
 from escort.sim.preflight import check_start, refuse_unsafe_start
@@ -50,7 +55,10 @@ class Step(NamedTuple):
     state; ``error`` its tracking error; ``sensed`` the world's measurement and
     ``avoidance`` the avoidance terms (both None without obstacles); ``control`` the
     follower law's output; ``tau`` the torque applied (after saturation) and ``saturated``
-    (nq,) bool; ``leader`` the leader's part (None without a leader).
+    (nq,) bool; ``leader`` the leader's part (None without a leader); ``sight`` the
+    camera's lines of sight and ``clear_view`` the line-of-sight term (both None unless
+    the term is on; :meth:`Simulation.see` measures the sight otherwise); ``nominal`` the
+    objective's reference when the term re-aimed ``reference`` at the target (else None).
     """
 
     t: float
@@ -63,6 +71,14 @@ class Step(NamedTuple):
     tau: np.ndarray
     saturated: np.ndarray
     leader: LeaderStep | None
+    sight: Sight | None = None
+    clear_view: ClearViewOutput | None = None
+    nominal: MovingFrame | None = None
+
+    @property
+    def nominal_reference(self) -> MovingFrame:
+        """The objective's reference before the line-of-sight term re-aimed it."""
+        return self.reference if self.nominal is None else self.nominal
 
 
 class Simulation:
@@ -86,6 +102,7 @@ class Simulation:
         self.follower_plant = parts.follower_plant
         self.leader, self.reference = parts.leader, parts.reference
         self.avoidance = parts.avoidance
+        self.camera = parts.camera
         self.q_f = parts.q0_follower
         self.dq_f = np.zeros(self.follower.nq)
         if self.leader is not None:
@@ -117,6 +134,11 @@ class Simulation:
         elif self.reference is not None:
             reference = self.reference.at(t)
         kin = self.follower.evaluate(self.q_f, self.dq_f)  # unchecked per-step snapshot
+        nominal = reference
+        camera = self.camera
+        law = None if camera is None else camera.law
+        if law is not None and camera is not None and camera.aim:
+            reference = law.aim(reference, kin, self._aim_target(leader))
         error = tracking_error(kin, reference)
         sensed = avoidance = None
         if self.avoidance is not None:
@@ -127,9 +149,63 @@ class Simulation:
                 error,
                 nominal=lambda: self.controller.command(kin, reference, error=error, t=t).ddq,
             )
-        control = self.controller.command(kin, reference, avoidance, error=error, t=t)
+        sight = clear_view = None
+        command = avoidance
+        if law is not None and camera is not None and avoidance is not None:
+            q_l = v_l = None
+            if leader is not None:
+                q_l, v_l = leader.kin.q, leader.kin.capsule_velocities()
+            sight = camera.lines.measure(
+                t, kin.T, kin.q, q_l, nominal.T, reach=law.reach, leader_velocities=v_l
+            )
+            contacts = None if sensed is None else sensed.contacts
+            nominal_camera = camera.camera.pose(nominal.T)[:3, 3]
+            clear_view = law.compute(
+                kin, sight, avoidance, contacts, error.orientation, nominal_camera
+            )
+            command = clear_view.command
+        control = self.controller.command(kin, reference, command, error=error, t=t)
         tau, saturated = self.follower_plant.saturate(control.tau)
-        return Step(t, reference, kin, error, sensed, avoidance, control, tau, saturated, leader)
+        return Step(
+            t,
+            reference,
+            kin,
+            error,
+            sensed,
+            avoidance,
+            control,
+            tau,
+            saturated,
+            leader,
+            sight,
+            clear_view,
+            None if nominal is reference else nominal,
+        )
+
+    def _aim_target(self, leader: LeaderStep | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration [m, m/s, m/s^2] of the first camera target
+        (on the leader's tool or fixed in the world)."""
+        assert self.camera is not None
+        target = self.camera.spec.targets[0]
+        offset = np.asarray(target.offset, dtype=float)
+        if target.frame == "world" or leader is None:
+            return offset, np.zeros(3), np.zeros(3)
+        kin = leader.kin
+        acc = kin.J @ leader.ddq + kin.jdot_dq
+        tool = MovingFrame(kin.x, kin.R, kin.v[:3], kin.v[3:], acc[:3], acc[3:])
+        return tool.rigid_point(kin.R @ offset)
+
+    def see(self, step: Step) -> Sight | None:
+        """The camera's lines of sight at this step (None without a ``[camera]``): the
+        step's own measurement when the line-of-sight term is on, else measured here,
+        outside the timed control computation."""
+        if self.camera is None:
+            return None
+        if step.sight is not None:
+            return step.sight
+        q_l = None if step.leader is None else step.leader.kin.q
+        T_nominal = step.nominal_reference.T
+        return self.camera.lines.measure(step.t, step.kin.T, step.kin.q, q_l, T_nominal)
 
     def judge(self, step: Step) -> np.ndarray | None:
         """Exact clearances (Kf [+1], M + Kl) [m] of this step (coal), outside the timed

@@ -98,7 +98,14 @@ def simulate(
     log_every = 1 if log_rate is None else max(1, round(1.0 / (log_rate * sim.dt)))
     n_samples = (n_steps - 1) // log_every + 2  # every log_every-th step, plus the last
     recorder, fields = run_log.recorder(run_log.Layout.of(sim), n_samples)
-    stats = RunStats(n_steps + 1, sim.follower.nq, sim.world is not None)
+    camera = sim.camera
+    stats = RunStats(
+        n_steps + 1,
+        sim.follower.nq,
+        sim.world is not None,
+        camera=camera is not None,
+        push=camera is not None and camera.law is not None,
+    )
     progress = _Progress(n_steps + 1, scenario.name, console, not quiet)
     stop_reason = ""
     wall_start = time.perf_counter()
@@ -112,12 +119,13 @@ def simulate(
                 stats.nan_steps += 1
                 raise SimulationError(f"non-finite follower torque at t = {t:.4f} s (step {k})")
             clearance = sim.judge(step)
-            stats.add(k, sim, step, clearance, us)
+            sight = sim.see(step)
+            stats.add(k, sim, step, clearance, us, sight)
             if k % log_every == 0 or k == n_steps:
                 world = sim.world
                 obstacles = [] if world is None else [o.state(t) for o in world.environment]
                 judged = _NOTHING_JUDGED if clearance is None else clearance
-                sample = run_log.Sample(sim, k, step, judged, obstacles, us)
+                sample = run_log.Sample(sim, k, step, judged, obstacles, us, sight)
                 recorder.append(run_log.row(fields, sample))
             stats.done = k + 1
             if k == n_steps:

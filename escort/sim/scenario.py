@@ -32,7 +32,7 @@ else:  # pragma: no cover
 SCENARIO_ROOT = Path(str(resources.files("escort"))) / "scenarios"
 
 #: Folders of :data:`SCENARIO_ROOT`, in the order ``escort list`` shows them.
-SCENARIO_FOLDERS = ("thesis", "examples", "regression")
+SCENARIO_FOLDERS = ("thesis", "examples", "regression", "clear-view")
 
 #: The scenario ``escort run`` runs without an argument.
 FLAGSHIP = "7.5-moving-spheres-elbow-up"

@@ -39,6 +39,7 @@ def scene_description(sim: Simulation) -> dict:
         }
 
     robots = {"follower": robot_entry(sim.follower, spec.follower, sim.follower_plant)}
+    camera = {} if sim.camera is None else {"camera": camera_entry(sim)}
     if sim.leader is not None and spec.leader is not None:
         robots["leader"] = robot_entry(sim.leader.robot, spec.leader, sim.leader.plant)
     return {
@@ -67,4 +68,23 @@ def scene_description(sim: Simulation) -> dict:
         "static_pairs": []
         if sim.avoidance is None
         else np.argwhere(sim.avoidance.judge.static[: sim.follower.n_capsules]).tolist(),
+    } | camera
+
+
+def camera_entry(sim: Simulation) -> dict:
+    """The ``[camera]`` of scene.json: mount, field of view, range, targets, the bodies left
+    out of each target's line of sight, and whether the line-of-sight term is on."""
+    assert sim.camera is not None
+    c, spec = sim.camera.camera, sim.camera.spec
+    return {
+        "mount": c.mount.tolist(),
+        "horizontal_fov_deg": spec.horizontal_fov_deg,
+        "vertical_fov_deg": spec.vertical_fov_deg,
+        "near": c.near,
+        "far": c.far,
+        "camera_margin": c.camera_margin,
+        "target_margin": c.target_margin,
+        "targets": [{"frame": t.frame, "offset": list(t.offset)} for t in spec.targets],
+        "left_out": sim.camera.lines.left_out.tolist(),
+        "clear_view": sim.camera.law is not None,
     }

@@ -290,6 +290,69 @@ class AvoidanceSpec(Strict):
     estimator: dict[str, Any] = Field(default_factory=dict)
 
 
+# ---- the camera and its line of sight ----------------------------------------------------
+
+
+class TargetSpec(Strict):
+    """A point the camera must see: ``offset`` [m] in the axes of ``frame`` ("tool": the
+    leader's tool frame; "world"; or a frame of the leader's model)."""
+
+    frame: str = "tool"
+    offset: Vec3 = [0.0, 0.0, 0.0]
+
+
+class ClearViewSpec(Strict):
+    """The line-of-sight avoidance term (escort.control.clear_view)."""
+
+    enabled: bool = True
+    eta: PositiveFloat = Field(default=0.005, description="sight field gain (5.1), m^4/s^2")
+    rho0: PositiveFloat = Field(default=0.15, description="sight field influence distance, m")
+    max_force: PositiveFloat = Field(
+        default=100.0, description="cap on each sight pair's commanded push, m/s^2"
+    )
+    max_depth: PositiveFloat = Field(
+        default=0.1, description="depth through an occluder at which the push fades out, m"
+    )
+    priority: bool = Field(
+        default=True,
+        description="project the push so that it never closes a pushing collision pair",
+    )
+    give_way: bool = Field(
+        default=True,
+        description="push aside, across a moving occluder's motion, rather than ahead of it",
+    )
+    aim: bool = Field(
+        default=True,
+        description="the orientation reference looks at the target from the camera's position",
+    )
+    max_angle_deg: float = Field(
+        default=45.0,
+        gt=0.0,
+        le=180.0,
+        description="viewing freedom: the term lets go beyond this angle from the nominal view",
+    )
+
+
+class CameraSpec(Strict):
+    """The follower's camera: its mount in the tool frame, field of view, range, targets."""
+
+    mount: PoseSpec = PoseSpec()
+    horizontal_fov_deg: float = Field(default=60.0, gt=0.0, lt=180.0)
+    vertical_fov_deg: float = Field(default=45.0, gt=0.0, lt=180.0)
+    near: float = Field(default=0.05, ge=0.0)
+    far: PositiveFloat = 3.0
+    camera_margin: float = Field(default=0.02, ge=0.0)
+    target_margin: float = Field(default=0.02, ge=0.0)
+    targets: list[TargetSpec] = Field(default_factory=lambda: [TargetSpec()], min_length=1)
+    clear_view: ClearViewSpec | None = None
+
+    @model_validator(mode="after")
+    def _range(self) -> CameraSpec:
+        if self.near >= self.far:
+            raise ValueError("near must be smaller than far")
+        return self
+
+
 # ---- the whole file ----------------------------------------------------------------------
 
 
@@ -325,6 +388,7 @@ class ScenarioSpec(Strict):
     objective: ObjectiveSpec | None = None
     obstacles: list[ObstacleSpec] = []
     avoidance: AvoidanceSpec | None = None
+    camera: CameraSpec | None = None
     output: OutputSpec = OutputSpec()
 
     @model_validator(mode="after")

@@ -13,8 +13,10 @@ import math
 import numpy as np
 
 from escort.sensing.contacts import Sensed
+from escort.sensing.sight import Sight
 from escort.sensing.world import World
 from escort.sim.loop import Simulation, Step
+from escort.sim.view_stats import ViewStats, view_summary
 
 __all__ = ["RunStats", "summarize", "summarize_errors"]
 
@@ -31,7 +33,9 @@ def summarize_errors(t: np.ndarray, values: np.ndarray, last: float = 1.0) -> tu
 class RunStats:
     """Per-step values kept at the full control rate for the summary, whatever the log rate."""
 
-    def __init__(self, n_steps: int, nq: int, avoidance: bool) -> None:
+    def __init__(
+        self, n_steps: int, nq: int, avoidance: bool, camera: bool = False, push: bool = False
+    ) -> None:
         self.position_error = np.zeros((n_steps, 3))  # e [m]
         self.orientation_error = np.zeros(n_steps)  # geodesic angle [rad]
         self.step_us = np.zeros(n_steps)  # control computation [µs]
@@ -45,14 +49,27 @@ class RunStats:
             self.projected_error = np.zeros((n_steps, 3))  # P e [m]
             self.repulsion = np.zeros(n_steps)  # |W| [m/s^2, rad/s^2]
             self.estimator_errors: list[np.ndarray] = []  # |estimated - exact| of active pairs
+        #: the camera's per-step values (escort.sim.view_stats), with a [camera]
+        self.view = ViewStats(n_steps, push) if camera else None
         self.nan_steps = 0
         self.done = 0  # steps completed
 
     def add(
-        self, k: int, sim: Simulation, step: Step, clearance: np.ndarray | None, us: float
+        self,
+        k: int,
+        sim: Simulation,
+        step: Step,
+        clearance: np.ndarray | None,
+        us: float,
+        sight: Sight | None = None,
     ) -> None:
-        """Record step ``k`` (its exact ``clearance`` and control time ``us`` [µs])."""
+        """Record step ``k`` (its exact ``clearance``, control time ``us`` [µs] and the
+        camera's ``sight``)."""
         error = step.error
+        if self.view is not None and sight is not None and sim.camera is not None:
+            reference_camera = sim.camera.camera.pose(step.nominal_reference.T)
+            push = None if step.clear_view is None else step.clear_view.W
+            self.view.add(k, sight, reference_camera[:3, 3], push)
         self.position_error[k] = error.e
         if error.orientation is not None:
             self.orientation_error[k] = error.orientation.angle
@@ -124,6 +141,7 @@ def summarize(sim: Simulation, stats: RunStats, log: dict, wall: float, stop_rea
         }
         | _start_summary(sim)
         | (_avoidance_summary(stats, t) if stats.avoidance else {})
+        | (view_summary(stats.view, n, sim.dt) if stats.view is not None else {})
     )
 
 

@@ -24,7 +24,7 @@ def test_scenario_runs_deterministically_with_finite_numbers(path):
             continue
         np.testing.assert_array_equal(value, b.log[key], err_msg=key)
         finite = value[~np.isnan(value)] if value.dtype.kind == "f" else value
-        if key not in ("estimated_distance", "clearance"):
+        if key not in ("estimated_distance", "clearance", "line_of_sight_clearance"):
             assert np.all(np.isfinite(finite)), key
     if a.scene["obstacles"] or "clearance" in a.log:
         assert a.summary["collision_steps"] == 0
