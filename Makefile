@@ -6,7 +6,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: demo test reproduce bench screenshot clean
+.PHONY: demo test reproduce clear-view bench screenshot clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,11 @@ test: $(VENV)/.test-installed
 # Every thesis scenario at full length; writes docs/reproduction.md from what it measures.
 reproduce: $(VENV)/.base-installed
 	$(BIN)/python -m escort.experiments.reproduce --out runs/reproduce --doc docs/reproduction.md
+
+# The clear-view scenes (issue 14), each with and without the line-of-sight term, and the
+# viewpoint search; prints the table of docs/clear-view.md.
+clear-view: $(VENV)/.base-installed
+	$(BIN)/python -m escort.experiments.clear_view --out runs/clear-view
 
 bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/robot_bench.py
