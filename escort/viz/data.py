@@ -212,6 +212,18 @@ class RunData:
         pairs = (pairs + [f"pair {j}" for j in range(len(pairs), shape[2])])[: shape[2]]
         return Witness(d, rp, op, bodies, pairs)
 
+    @property
+    def has_camera(self) -> bool:
+        """Whether the run had a ``[camera]`` (its lines of sight are in the log)."""
+        return "line_of_sight_clearance" in self.log
+
+    def line_of_sight_clearance(self) -> np.ndarray:
+        """(T, Nt) [m] each target's line-of-sight clearance: the minimum over the bodies
+        (+inf when nothing is left to occlude)."""
+        return self.cached(
+            "line_of_sight_clearance", lambda: self.log["line_of_sight_clearance"].min(axis=2)
+        )
+
     def has(self, *keys: str) -> bool:
         return all(k in self.log for k in keys)
 

@@ -7,7 +7,8 @@ that no series is told from another by its colour alone.
 - the robots and the reference: the leader blue, the follower orange, the reference black
   (dashed in the figures, a dark dot and path in the 3-D view);
 - contact is vermillion (the zero-clearance line, contact spans, saturated torques), and no
-  other series uses it;
+  other series uses it but a blocked line of sight, the camera's contact (a clear one is
+  bluish green);
 - each obstacle gets :func:`obstacle_style` ``(j)`` from its own colours, never the leader's,
   the follower's or contact's: its clearance curve, its outline in the path projections and
   the snapshots, and its body in the 3-D view share it;
@@ -61,6 +62,9 @@ COLORS = {
     "limit": "#6E6E6E",
     "estimate": OKABE_ITO["black"],
     "obstacle": "#8C8C8C",
+    "sight_clear": OKABE_ITO["bluish_green"],
+    "sight_blocked": OKABE_ITO["vermillion"],
+    "viewpoint": OKABE_ITO["sky_blue"],
 }
 
 #: Colours of the obstacles, in turn: none is the leader's, the follower's, contact's or the

@@ -29,7 +29,7 @@ MAX_FRAMES = 3600
 #: Closest-point lines drawn at most (the pairs that come closest during the run).
 MAX_LINES = 24
 #: The series colours the 3-D view draws with (escort.viz.palette, the figures' own).
-REPLAY_COLORS = ("reference", "leader", "follower", "collision")
+REPLAY_COLORS = ("reference", "leader", "follower", "collision", "sight_clear", "sight_blocked")
 
 
 class _Packer:
@@ -168,6 +168,29 @@ def _lines(run: RunData, idx: np.ndarray, pk: _Packer, rho0: float) -> list[dict
     return [{"capsule": w.bodies[k], "obstacle": w.pairs[p]} for k, p in pairs]
 
 
+def _camera(run: RunData, idx: np.ndarray, pk: _Packer) -> dict[str, Any] | None:
+    """The camera's pose, targets and lines of sight per frame (packed) and its field of
+    view (meta), for the sight lines, the frustum and the camera view; None without one."""
+    if not run.has_camera or not run.has("camera_position", "camera_quaternion"):
+        return None
+    spec = run.scene.get("camera", {})
+    pk.add(
+        "camera_pose", _pose7(run.log["camera_position"][idx], run.log["camera_quaternion"][idx])
+    )
+    pk.add("target_position", run.log["target_position"][idx])
+    pk.add("sight_clear", run.log["line_of_sight_clear"][idx].astype(float))
+    clearance = run.line_of_sight_clearance()[idx]
+    pk.add("sight_clearance", np.where(np.isfinite(clearance), clearance, 1e3))
+    return {
+        "targets": int(run.log["target_position"].shape[1]),
+        "horizontal_fov_deg": float(spec.get("horizontal_fov_deg", 60.0)),
+        "vertical_fov_deg": float(spec.get("vertical_fov_deg", 45.0)),
+        "near": float(spec.get("near", 0.05)),
+        "far": float(spec.get("far", 3.0)),
+        "clear_view": bool(spec.get("clear_view", False)),
+    }
+
+
 def replay_payload(
     run: RunData, *, rate_hz: float = DISPLAY_RATE_HZ, resolution: int = 40
 ) -> tuple[dict[str, Any], bytes]:
@@ -191,6 +214,7 @@ def replay_payload(
         pk.add("min_clearance", run.min_clearance()[idx])
     if run.has("position_error"):
         pk.add("error_norm", np.linalg.norm(run.log["position_error"][idx], axis=1))
+    camera = _camera(run, idx, pk)
 
     lo, hi = _scene_bounds(run, idx)
     meta = {
@@ -206,6 +230,7 @@ def replay_payload(
         "robots": robots,
         "obstacles": obstacles,
         "lines": lines,
+        "camera": camera,
         "colors": {name: COLORS[name] for name in REPLAY_COLORS},
         "distance_stops": [[f, color] for f, color in DISTANCE_STOPS],
         "arrays": pk.directory,

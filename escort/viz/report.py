@@ -92,6 +92,18 @@ _METRICS = (
     _Metric("collision_steps", "steps in contact (clearance <= 0)", "-", 1.0, "Obstacle avoidance"),
     _Metric("estimator_error_m", "estimator error", "mm", 1e3, "Obstacle avoidance"),
     _Metric("max_repulsive_force", "max repulsion |W_p|", "m/s²", 1.0, "Obstacle avoidance"),
+    _Metric("clear_view_fraction", "clear view (fraction of the run)", "%", 100.0, "Camera"),
+    _Metric("longest_occlusion_s", "longest occlusion", "s", 1.0, "Camera"),
+    _Metric("in_view_fraction", "target in the field of view", "%", 100.0, "Camera"),
+    _Metric("min_line_of_sight_clearance_m", "min line-of-sight clearance", "mm", 1e3, "Camera"),
+    _Metric("reference_feasible_fraction", "nominal viewpoint feasible", "%", 100.0, "Camera"),
+    _Metric(
+        "clear_view_fraction_feasible", "clear view where it was feasible", "%", 100.0, "Camera"
+    ),
+    _Metric("longest_occlusion_feasible_s", "longest occlusion where feasible", "s", 1.0, "Camera"),
+    _Metric("in_view_fraction_feasible", "in view where feasible", "%", 100.0, "Camera"),
+    _Metric("rms_viewpoint_error_m", "RMS viewpoint error", "mm", 1e3, "Camera"),
+    _Metric("max_line_of_sight_push", "max line-of-sight push |W_s|", "m/s²", 1.0, "Camera"),
     _Metric("max_torque_nm", "max follower torque", "N m", 1.0, "Robot"),
     _Metric("saturated_steps", "steps with a torque limit active", "-", 1.0, "Robot"),
     _Metric("min_det_j", "min |det J|", "-", 1.0, "Robot"),
@@ -100,6 +112,8 @@ _METRICS = (
 
 
 def _fmt(value: object, scale: float = 1.0) -> str:
+    if value is None:
+        return "-"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, int) and scale == 1.0:
@@ -313,11 +327,31 @@ def _legend(meta: dict[str, Any]) -> str:
     )
     grid = "on the floor (z = 0)" if not meta.get("planar") else "under the plane"
     items.append(f"<li>grid: 0.25 m squares {grid}, numbered in metres</li>")
+    if meta.get("camera"):
+        items.append(
+            _swatch(COLORS["sight_clear"], "the camera's line of sight and field of view, clear")
+            + _swatch(COLORS["sight_blocked"], "blocked")
+        )
     if meta.get("lines"):
         items.append(_distance_scale(float(meta.get("rho0") or 0.3)))
     return (
         '<div class="legend" id="viewer-legend" aria-label="legend of the 3-D view">'
         "<ul>" + "".join(items) + "</ul></div>"
+    )
+
+
+def _camera_panel(camera: dict[str, Any] | None) -> str:
+    """The camera view: the scene rendered from the follower's camera, with its field of
+    view, at every frame (report.js); empty without a ``[camera]``."""
+    if not camera:
+        return ""
+    fov = f"{camera['horizontal_fov_deg']:g} x {camera['vertical_fov_deg']:g} deg"
+    return (
+        '<figure class="camera-panel" aria-label="camera view">'
+        '<div id="camera-view"></div>'
+        "<figcaption><b>Camera view</b>: what the operator sees, from the follower's camera "
+        f'({fov}); line of sight <span id="camera-view-state">-</span></figcaption>'
+        "</figure>"
     )
 
 
@@ -346,6 +380,13 @@ def _page(
     hud_clear = (
         '<div><span>min clearance</span><span id="hud-clearance">-</span></div>'
         if "min_clearance" in meta["arrays"]
+        else ""
+    )
+    camera = meta.get("camera")
+    hud_view = '<div><span>view</span><span id="hud-view">-</span></div>' if camera else ""
+    camera_toggle = (
+        '<label><input type="checkbox" data-toggle="camera" checked> camera</label>'
+        if camera
         else ""
     )
     rate = meta.get("rate_hz", 0.0)
@@ -395,14 +436,17 @@ def _page(
         <label><input type="checkbox" data-toggle-walls checked> obstacles</label>
         <label><input type="checkbox" data-toggle="lines" checked> distances</label>
         <label><input type="checkbox" data-toggle="frames" checked> frames</label>
-        <label><input type="checkbox" data-toggle="paths" checked> paths</label></span>
+        <label><input type="checkbox" data-toggle="paths" checked> paths</label>
+        {camera_toggle}</span>
     </div>
   </div>
   <div class="side">
+    {_camera_panel(camera)}
     <div class="hud" aria-live="polite">
       <div><span>t</span><span id="hud-time">-</span></div>
       <div><span>|e|</span><span id="hud-error">-</span></div>
       {hud_clear}
+      {hud_view}
     </div>
     {_legend(meta)}
     <table class="metrics" id="summary">

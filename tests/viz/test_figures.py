@@ -434,3 +434,31 @@ def test_the_estimated_minimum_skips_pairs_beyond_the_sensing_range(run3d):
         np.nanmin(line.get_ydata()), np.nanmin(d), err_msg="the estimate's minimum is drawn"
     )
     assert np.isfinite(line.get_ydata()).all()
+
+
+def test_a_camera_run_has_its_line_of_sight_figure_and_replay_data(tmp_path):
+    """A real 2.3 s ball-crossing run without the term (the ball cuts the line at 1.98 s):
+    the line-of-sight figure is drawn (not for runs without a camera: test_3d_run_figures),
+    its caption gives the run's clear-view fraction, and the replay packs the camera's pose,
+    its target and the clear flags frame by frame, as the log has them."""
+    from escort.sim.runner import run
+    from escort.sim.scenario import load_scenario
+    from escort.viz.replay import replay_payload
+
+    run(load_scenario("ball-crossing-off"), out_dir=tmp_path / "run", duration=2.3)
+    data = load_run(tmp_path / "run")
+    infos = write_run_figures(data, tmp_path / "figures", names=["line_of_sight"])
+    assert [i.name for i in infos] == ["line_of_sight"]
+    _check_files(infos)
+    fraction = data.summary["clear_view_fraction"]
+    assert fraction < 1.0
+    assert f"{100 * fraction:.2f} %" in infos[0].caption
+    meta, _ = replay_payload(data)
+    camera = meta["camera"]
+    assert camera["targets"] == 1
+    assert camera["horizontal_fov_deg"] == 60.0
+    assert not camera["clear_view"]
+    F = meta["frames"]
+    assert meta["arrays"]["camera_pose"]["shape"] == [F, 7]
+    assert meta["arrays"]["target_position"]["shape"] == [F, 1, 3]
+    assert meta["arrays"]["sight_clear"]["shape"] == [F, 1]

@@ -259,3 +259,69 @@ def test_nothing_covers_the_follower_tool_in_the_shipped_scenarios(browser, ship
                 assert bare, f"{name}: frame {i}: {what!r} covers the follower's tool"
     finally:
         page.close()
+
+
+@pytest.fixture(scope="module")
+def camera_reports(tmp_path_factory):
+    """The ball crossing the camera's line of sight, 3 s, with the term and without."""
+    from escort.sim.runner import run
+
+    out = {}
+    for name in ("ball-crossing", "ball-crossing-off"):
+        run_dir = tmp_path_factory.mktemp("camera") / name
+        result = run(load_scenario(name), out_dir=run_dir, duration=3.0)
+        out[name] = (write_report(run_dir, figures=False), result)
+    return out
+
+
+def test_the_camera_view_renders_and_changes_as_the_replay_plays(browser, camera_reports):
+    """The camera panel shows the scene from the camera (not a blank panel), its picture
+    changes from frame to frame and while playing; the readouts say clear or blocked as
+    the log has it, and the sight line's state follows the log at every frame."""
+    for name, (path, result) in camera_reports.items():
+        s = _Session(browser, path, width=1280, height=900)
+        try:
+            page = s.page
+            assert page.evaluate("document.body.dataset.replay") == "ready", s.errors
+            assert page.evaluate("window.escortReplay.cameraView !== null")
+            box = page.locator("#camera-view canvas").bounding_box()
+            assert box["width"] > 200
+            assert box["height"] > 120
+            frames = page.evaluate("window.escortReplay.frames")
+            shots = {}
+            for i in (0, frames // 2, frames - 1):
+                page.evaluate(f"window.escortReplay.setFrame({i})")
+                shots[i] = page.evaluate("window.escortReplay.cameraView.signature()")
+                assert shots[i]["busy"] > 0.05, f"{name}: the camera view is blank at frame {i}"
+            assert len({round(v["mean"], 2) for v in shots.values()}) == 3, shots
+            # the readout and the sight line follow the log's line_of_sight_clear
+            t = result.log["t"]
+            clear = result.log["line_of_sight_clear"].all(axis=1)
+            states = page.evaluate(
+                "() => { const r = window.escortReplay, out = [];"
+                " for (let i = 0; i < r.frames; i += 3) {"
+                " r.setFrame(i); out.push([r.cameraView.clear(i),"
+                " document.getElementById('hud-view').textContent,"
+                " parseFloat(document.getElementById('time-label').textContent)]); }"
+                " return out; }"
+            )
+            for shown, text, when in states:
+                k = int(np.argmin(np.abs(t - when)))
+                assert shown == bool(clear[k]), (name, when)
+                assert text.startswith("clear" if shown else "blocked"), (name, when, text)
+            if name.endswith("-off"):
+                assert not all(c for c, _, _ in states), "the ball never blocked the baseline"
+            else:
+                assert all(c for c, _, _ in states)
+            # playing changes the camera's picture
+            page.evaluate("window.escortReplay.setFrame(0)")
+            before = page.evaluate("window.escortReplay.cameraView.signature()")
+            page.locator("#play").click()
+            page.wait_for_function("window.escortReplay.frame > 20", timeout=20000)
+            page.locator("#play").click()
+            after = page.evaluate("window.escortReplay.cameraView.signature()")
+            assert after["mean"] != before["mean"]
+            assert s.network == []
+            assert s.errors == [], s.errors
+        finally:
+            s.close()

@@ -46,7 +46,10 @@ def test_the_synthetic_logs_are_the_simulator_s_log(run3d, run_free):
     documented = (CONTRACT.read_text().split("## `summary.json`")[1]).split("\n")
     keys = {line.split("`")[1] for line in documented if line.startswith("| `")}
     assert set(summary) <= keys, set(summary) - keys
-    assert keys - set(summary) <= {"initial_contacts", "initial_outside_limits"}
+    camera = CONTRACT.read_text().split("Added by a `[camera]`")[1].split("\n")
+    camera_keys = {line.split("`")[1] for line in camera if line.startswith("| `")}
+    assert "clear_view_fraction" in camera_keys  # the synthetic runs have no camera
+    assert keys - set(summary) - camera_keys <= {"initial_contacts", "initial_outside_limits"}
 
 
 def test_shapes_and_units(run3d):

@@ -296,7 +296,18 @@
     const S = meta.lines.length;
     const lineColor = new THREE.Color();
 
+    // the camera (issue 14): each target's sight line (bluish green clear, vermillion
+    // blocked), the field of view as a frustum reaching the first target's depth, and a
+    // second view rendered from the camera's pose with its field of view. What only the
+    // 3-D view shows (the sight lines, the frustum, the follower's tool frame) is on layer 1,
+    // which the camera view does not render.
+    const cam = meta.camera ? cameraParts(meta, A, scene, lineThickness) : null;
+
     // ------------------------------------------------------------------ per frame
+    // the 3-D view also draws what the camera view leaves out: the frames, paths, rods and
+    // labels (drawn at or through the camera, they would only cover its picture)
+    camera.layers.enable(1);
+    for (const g of [frames, paths, lineGroup, labels]) g.traverse((o) => o.layers.set(1));
     const hud = {
       time: document.getElementById("hud-time"),
       error: document.getElementById("hud-error"),
@@ -342,6 +353,7 @@
           m.material.color.copy(distanceColor(stops, dist, meta.rho0, lineColor));
         }
       }
+      if (cam) cam.setFrame(i);
       const t = A.t[i];
       hud.time.textContent = t.toFixed(2) + " s";
       if (hud.error && A.error_norm) hud.error.textContent = (1000 * A.error_norm[i]).toFixed(1) + " mm";
@@ -388,6 +400,7 @@
     function render() {
       renderQueued = false;
       renderer.render(scene, camera);
+      if (cam) cam.render();
     }
     function requestRender() {
       if (!renderQueued) {
@@ -414,7 +427,13 @@
       requestRender();
     }
     controls.addEventListener("change", requestRender);
-    if (typeof ResizeObserver !== "undefined") new ResizeObserver(resize).observe(canvasHolder);
+    if (typeof ResizeObserver !== "undefined") {
+      new ResizeObserver(resize).observe(canvasHolder);
+      if (cam) new ResizeObserver(() => {
+        cam.resize();
+        requestRender();
+      }).observe(cam.holder);
+    }
     window.addEventListener("resize", () => {
       fitHeight();
       resize();
@@ -493,7 +512,10 @@
     for (const btn of document.querySelectorAll("[data-view]")) {
       btn.addEventListener("click", () => view(btn.dataset.view));
     }
-    const toggles = { paths, lines: lineGroup, frames, leader: robots.leader && robots.leader.group };
+    const toggles = {
+      paths, lines: lineGroup, frames, leader: robots.leader && robots.leader.group,
+      camera: cam && cam.group,
+    };
     for (const box of document.querySelectorAll("[data-toggle]")) {
       const obj = toggles[box.dataset.toggle];
       if (!obj) {
@@ -549,8 +571,146 @@
       },
       view,
       renderer,
+      // the camera view (null without a [camera]): its renderer, and a digest of its pixels
+      cameraView: cam ? {
+        renderer: cam.renderer,
+        signature: () => {
+          render();
+          return cam.signature();
+        },
+        clear: (i) => cam.clearAt(i),
+      } : null,
       threeRevision: THREE.REVISION,
     };
+    if (cam) cam.resize();
+  }
+
+  // The camera's sight lines, frustum and view (see build()).
+  function cameraParts(meta, A, scene, thickness) {
+    const info = meta.camera;
+    const N = info.targets;
+    const F = meta.frames;
+    const clearColor = new THREE.Color(meta.colors.sight_clear);
+    const blockedColor = new THREE.Color(meta.colors.sight_blocked);
+    const group = new THREE.Group();
+    group.name = "camera";
+    const Y = new THREE.Vector3(0, 1, 0);
+    const a = new THREE.Vector3();
+    const b = new THREE.Vector3();
+    const d = new THREE.Vector3();
+    const rod = new THREE.CylinderGeometry(thickness * 1.6, thickness * 1.6, 1, 8, 1);
+    const sights = [];
+    const marks = [];  // each target, a dot both views show (the camera view's aim point)
+    const dot = new THREE.SphereGeometry(thickness * 2.2, 12, 8);
+    for (let k = 0; k < N; k++) {
+      const m = new THREE.Mesh(rod, new THREE.MeshBasicMaterial({ color: clearColor }));
+      group.add(m);
+      sights.push(m);
+      const mark = new THREE.Mesh(dot, new THREE.MeshBasicMaterial({ color: clearColor }));
+      marks.push(mark);
+    }
+    // the frustum at depth 1 (scaled to the target's depth): apex, four corners, the rim
+    const th = Math.tan((info.horizontal_fov_deg * Math.PI) / 360);
+    const tv = Math.tan((info.vertical_fov_deg * Math.PI) / 360);
+    const c = [[th, tv, 1], [-th, tv, 1], [-th, -tv, 1], [th, -tv, 1]];
+    const pts = [];
+    for (let k = 0; k < 4; k++) pts.push(0, 0, 0, ...c[k], ...c[k], ...c[(k + 1) % 4]);
+    const fg = new THREE.BufferGeometry();
+    fg.setAttribute("position", new THREE.BufferAttribute(new Float32Array(pts), 3));
+    const frustum = new THREE.LineSegments(fg, new THREE.LineBasicMaterial({
+      color: clearColor, transparent: true, opacity: 0.8 }));
+    group.add(frustum);
+    group.traverse((o) => o.layers.set(1));
+    for (const mark of marks) group.add(mark);  // on layer 0: the camera view shows them
+    scene.add(group);
+
+    // the view from the camera: three.js cameras look along -z with y up, the camera frame
+    // looks along z with y down (image rows): R_three = R_camera Rot_x(pi)
+    const holder = document.getElementById("camera-view");
+    const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    holder.appendChild(renderer.domElement);
+    const view = new THREE.PerspectiveCamera(info.vertical_fov_deg, th / tv,
+      Math.max(info.near, 0.01), info.far);
+    const flip = new THREE.Quaternion(1, 0, 0, 0);
+    const q = new THREE.Quaternion();
+    const readout = document.getElementById("hud-view");
+    const tag = document.getElementById("camera-view-state");
+
+    function clearAt(i) {
+      for (let k = 0; k < N; k++) if (!(A.sight_clear[i * N + k] > 0.5)) return false;
+      return true;
+    }
+    function setFrame(i) {
+      const p = A.camera_pose;
+      const o = 7 * i;
+      a.set(p[o], p[o + 1], p[o + 2]);
+      q.set(p[o + 3], p[o + 4], p[o + 5], p[o + 6]);
+      frustum.position.copy(a);
+      frustum.quaternion.copy(q);
+      view.position.copy(a);
+      view.quaternion.copy(q).multiply(flip);
+      let depth = info.far;
+      for (let k = 0; k < N; k++) {
+        const m = sights[k];
+        b.set(...A.target_position.subarray((i * N + k) * 3, (i * N + k) * 3 + 3));
+        m.position.copy(a).add(b).multiplyScalar(0.5);
+        d.copy(b).sub(a);
+        const len = d.length();
+        if (k === 0) depth = Math.min(info.far, Math.max(len, info.near));
+        m.visible = len > 1e-6;
+        if (m.visible) {
+          m.quaternion.setFromUnitVectors(Y, d.multiplyScalar(1 / len));
+          m.scale.set(1, len, 1);
+        }
+        const color = A.sight_clear[i * N + k] > 0.5 ? clearColor : blockedColor;
+        m.material.color.copy(color);
+        marks[k].position.copy(b);
+        marks[k].material.color.copy(color);
+      }
+      frustum.scale.set(depth, depth, depth);
+      const clear = clearAt(i);
+      frustum.material.color.copy(clear ? clearColor : blockedColor);
+      const mm = 1000 * Math.min(...A.sight_clearance.subarray(i * N, i * N + N));
+      const text = clear ? "clear" + (mm < 999e3 ? " (" + mm.toFixed(0) + " mm)" : "") : "blocked";
+      for (const el of [readout, tag]) {
+        if (!el) continue;
+        el.textContent = text;
+        el.classList.toggle("alarm", !clear);
+      }
+    }
+    function resize() {
+      const w = Math.max(holder.clientWidth, 80);
+      const h = Math.max(Math.round(w * tv / th), 60);
+      holder.style.height = h + "px";
+      renderer.setSize(w, h, false);
+      renderer.domElement.style.width = "100%";
+      renderer.domElement.style.height = "100%";
+    }
+    function render() {
+      renderer.render(scene, view);
+    }
+    // a digest of the camera view's pixels: their mean and how many differ from the
+    // background (tests watch it change as the replay plays)
+    function signature() {
+      const gl = renderer.getContext();
+      const w = gl.drawingBufferWidth;
+      const h = gl.drawingBufferHeight;
+      const px = new Uint8Array(w * h * 4);
+      gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const hex = scene.background.getHex();  // sRGB, as drawn
+      const br = (hex >> 16) & 255;
+      const bgg = (hex >> 8) & 255;
+      const bb = hex & 255;
+      let sum = 0;
+      let busy = 0;
+      for (let k = 0; k < px.length; k += 4) {
+        sum += px[k] + px[k + 1] + px[k + 2];
+        if (Math.abs(px[k] - br) + Math.abs(px[k + 1] - bgg) + Math.abs(px[k + 2] - bb) > 30) busy++;
+      }
+      return { width: w, height: h, mean: sum / (3 * w * h), busy: busy / (w * h) };
+    }
+    return { group, holder, renderer, setFrame, resize, render, signature, clearAt, frames: F };
   }
 
   function triad(size, strength) {

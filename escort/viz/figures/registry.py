@@ -24,6 +24,7 @@ from escort.viz.figures.paths import fig_path_3d, fig_path_projections
 from escort.viz.figures.robot import fig_control_time, fig_det_j, fig_torques, torques_caption
 from escort.viz.figures.snapshots import fig_planar_snapshots
 from escort.viz.figures.tracking import fig_errors, fig_orientation, fig_position
+from escort.viz.figures.view import fig_line_of_sight, line_of_sight_caption
 from escort.viz.plotting import STYLE, save_figure
 
 __all__ = ["RUN_FIGURES", "FigureInfo", "FigureSpec", "write_run_figures"]
@@ -110,6 +111,13 @@ RUN_FIGURES: tuple[FigureSpec, ...] = (
         "the influence band rho0 and contact events.",
         "7.4-7.13 (distance)",
         fig_clearance,
+    ),
+    FigureSpec(
+        "line_of_sight",
+        "Line of sight",
+        line_of_sight_caption,
+        "-",
+        fig_line_of_sight,
     ),
     FigureSpec(
         "repulsive_force",
