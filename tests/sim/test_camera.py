@@ -212,3 +212,29 @@ def test_bad_camera_tables_name_the_field(tmp_path):
     )
     with pytest.raises(ScenarioError, match="near must be smaller than far"):
         load_scenario(tmp_path / "case.toml", text=text)
+
+
+def test_several_targets_each_have_their_line_of_sight(tmp_path):
+    """The tool and a workpiece in the world: two sight segments logged, a step is clear
+    only when both are, and the workpiece's segment counts every leader capsule."""
+    text = (
+        (CLEAR_VIEW / "forearm-off.toml")
+        .read_text()
+        .replace(
+            "[camera]\n",
+            '[camera]\n[[camera.targets]]\nframe = "tool"\n'
+            '[[camera.targets]]\nframe = "world"\noffset = [0.2, 0.9, 0.3]\n',
+        )
+    )
+    result = run(load_scenario(tmp_path / "two.toml", text=text), out_dir=False, duration=0.3)
+    log, scene = result.log, result.scene
+    assert log["target_position"].shape[1:] == (2, 3)
+    np.testing.assert_allclose(log["target_position"][:, 1], [[0.2, 0.9, 0.3]] * len(log["t"]))
+    np.testing.assert_allclose(log["target_position"][:, 0], log["leader_position"], atol=1e-12)
+    assert log["line_of_sight_clearance"].shape[1] == 2
+    left_out = np.array(scene["camera"]["left_out"])
+    M, Kl = len(scene["obstacles"]), len(scene["robots"]["leader"]["capsule_radii"])
+    assert left_out[0, M : M + Kl].sum() == 1  # the tool's own end
+    assert not left_out[1, M : M + Kl].any()
+    clear = log["line_of_sight_clear"].all(axis=1)
+    assert result.summary["clear_view_fraction"] == pytest.approx(clear.mean(), abs=0.01)
