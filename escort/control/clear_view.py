@@ -252,7 +252,8 @@ class ClearView:
         target: tuple[np.ndarray, np.ndarray, np.ndarray],
     ) -> MovingFrame:
         """``reference`` with its orientation looking at the target (x, v, a) [m, m/s,
-        m/s^2] from the camera's actual position (module docstring)."""
+        m/s^2] from the camera's actual position (module docstring); the reference as it is
+        when the camera is on the target or looks along ``up`` (the roll is undefined)."""
         R, w = kin.R, kin.v[3:]
         r_c = R @ self.offset
         c = kin.x + r_c
@@ -269,7 +270,10 @@ class ClearView:
         rho_dot = float(z @ g_dot)
         dS = -(np.outer(dz, z) + np.outer(z, dz))
         ddz = (dS @ g_dot + S @ g_ddot) / rho - S @ g_dot * rho_dot / rho**2
-        R_look, omega, domega = look_frame(z, dz, ddz, self.up)
+        try:
+            R_look, omega, domega = look_frame(z, dz, ddz, self.up)
+        except ControlError:  # looking straight along up: no roll, keep the nominal frame
+            return reference
         return reference._replace(R=R_look @ self.mount_rotation.T, omega=omega, domega=domega)
 
     # ---- the push ---------------------------------------------------------------------------

@@ -344,3 +344,15 @@ def test_letting_go_beyond_the_viewing_freedom_and_holding_again():
     sight = Sight(kin.T, target[None], np.zeros((1, 1)), np.ones(1, bool), np.zeros(1),
                   np.ones(1), np.ones(1, bool), None, None)  # fmt: skip
     assert never.compute(kin, sight, collision, None, None, kin.x - 2.0 * (target - kin.x)).holding
+
+
+def test_the_aim_keeps_the_nominal_frame_where_the_look_at_frame_is_undefined():
+    """A camera straight above (or on) its target: no roll is defined; the reference is
+    kept instead of stopping the run."""
+    follower = kr16(base=FOLLOWER_BASE)
+    kin = follower.evaluate(follower.home, np.zeros(6))
+    ref = MovingFrame.at_rest(kin.R, kin.x)
+    zero = np.zeros(3)
+    below = kin.x - np.array([0.0, 0.0, 0.5])
+    assert law().aim(ref, kin, (below, zero, zero)) is ref
+    assert law().aim(ref, kin, (kin.x.copy(), zero, zero)) is ref
