@@ -181,14 +181,16 @@ def sight_jacobians(
     J = kin.J
     r = camera_point - kin.x
     J_c = J[:3] - skew3(r) @ J[3:]  # camera point (3.32)
-    P = len(contacts.distance)
-    out = np.empty((P, 3, J.shape[1]))
-    for i in range(P):
-        u = sight.targets[contacts.target[i]] - camera_point
-        u = u / np.linalg.norm(u)
-        along = np.outer(u, u)
-        chi = 0.0 if contacts.target_end[i] else 1.0
-        out[i] = ((1.0 - contacts.lam[i]) * (np.eye(3) - along) + chi * along) @ J_c
+    u = sight.targets[contacts.target] - camera_point  # (P, 3)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    lever = 1.0 - contacts.lam  # (P,)
+    chi = np.where(contacts.target_end, 0.0, 1.0)
+    # (1 - lambda) (I - u u^T) J_c + chi u u^T J_c
+    #   = (1 - lambda) J_c + (chi - (1 - lambda)) u (u^T J_c)
+    along = u @ J_c  # (P, nq)
+    out = lever[:, None, None] * J_c[None] + (chi - lever)[:, None, None] * (
+        u[:, :, None] * along[:, None, :]
+    )
     mine = contacts.capsule >= 0
     if mine.any():
         out[mine] -= kin.point_jacobians(contacts.capsule[mine], contacts.other_point[mine])
@@ -294,6 +296,7 @@ class ClearView:
         camera's position at the objective's reference; None: never let go)."""
         sc = sight.contacts
         W_free = np.zeros(6)
+        C = np.zeros((0, 6))
         F = np.zeros(0)
         angle = 0.0 if nominal_camera is None else self.angle_from(sight, nominal_camera)
         holding = self._hold(sight, angle)
@@ -303,15 +306,15 @@ class ClearView:
             F[sc.target_end] = 0.0  # the target's surroundings: no lever there (docstring)
             pushing = F > 0.0
             if pushing.any():
-                c = sight.camera[:3, 3]
-                Jw = sight_jacobians(kin, c, sight, sc)
-                n = self.directions(sight, sc) if self.give_way else sc.normal
-                f = (F / lever)[pushing, None] * n[pushing]  # at the witness points
-                tau = np.einsum("pij,pi->j", Jw[pushing], f)
-                W_free = self._to_task(kin, tau)
+                sp = SightContacts(*(column[pushing] for column in sc))
+                Jw = sight_jacobians(kin, sight.camera[:3, 3], sight, sp)
+                n = self.directions(sight, sp) if self.give_way else sp.normal
+                f = (F[pushing] / lever[pushing])[:, None] * n  # at the witness points
+                tau = np.einsum("pij,pi->j", Jw, f)
+                G = self._constraint_directions(kin, contacts, collision) if self.priority else None
+                W_free, C = self._to_task(kin, tau, G)
         W, m = W_free, 0
         if self.priority and W_free.any():
-            C = self._constraints(kin, contacts, collision)
             m = len(C)
             W = project_to_cone(W_free, C)
         command = combine(collision, W, orientation)
@@ -382,34 +385,34 @@ class ClearView:
                 out[i] = m / norm
         return out
 
-    def _to_task(self, kin: Kinematics, tau: np.ndarray) -> np.ndarray:
-        """J^-T tau with the damped inverse (5.33)."""
+    def _to_task(
+        self, kin: Kinematics, tau: np.ndarray, G: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J^-T tau, the rows c_j = J^-T g_j of G (m, nq)) with the damped inverse (5.33),
+        (J J^T + k^2 I)^-1 J (.), in one solve."""
         J = kin.J
-        return np.linalg.solve(J @ J.T + self.damping2 * np.eye(6), J @ tau)
+        rhs = tau[:, None] if G is None or not len(G) else np.column_stack([tau, G.T])
+        X = np.linalg.solve(J @ J.T + self.damping2 * np.eye(6), J @ rhs)
+        return X[:, 0], X[:, 1:].T
 
-    def _constraints(
+    def _constraint_directions(
         self, kin: Kinematics, contacts: Contacts | None, collision: AvoidanceOutput
     ) -> np.ndarray:
-        """(m, 6) rows c_j: the end-effector directions that move each pushing collision
-        pair apart (self pairs: both sides together) and each joint away from a limit
-        whose field pushes."""
+        """(m, nq) the joint-space directions g_j that move each pushing collision pair
+        apart (J_p^T n; self pairs: both sides together) and each joint away from a limit
+        whose field pushes (its unit vector)."""
         rows: list[np.ndarray] = []
         if contacts is not None and len(contacts.distance):
             pushing = collision.force > 0.0
             if pushing.any():
-                g = self._pair_directions(kin, contacts, pushing)
-                rows.extend(g)
+                rows.extend(self._pair_directions(kin, contacts, pushing))
         if self.joint_limits is not None:
             u_c = self.joint_limits(kin.q)
             for j in np.flatnonzero(u_c).tolist():
                 e = np.zeros(len(kin.q))
                 e[j] = np.sign(u_c[j])
                 rows.append(e)
-        if not rows:
-            return np.zeros((0, 6))
-        G = np.array(rows)  # (m, nq) joint-space directions
-        J = kin.J
-        return np.linalg.solve(J @ J.T + self.damping2 * np.eye(6), J @ G.T).T
+        return np.array(rows) if rows else np.zeros((0, len(kin.q)))
 
     @staticmethod
     def _pair_directions(kin: Kinematics, contacts: Contacts, pushing: np.ndarray) -> np.ndarray:
