@@ -48,7 +48,10 @@ def test_the_synthetic_logs_are_the_simulator_s_log(run3d, run_free):
     assert set(summary) <= keys, set(summary) - keys
     optional = {"initial_contacts", "initial_outside_limits"}  # an opted-in unsafe start
     optional |= {"barrier_slack_steps", "qp_solved_steps", "qp_fallback_steps"}  # cbf_qp only
-    assert keys - set(summary) <= optional
+    camera = CONTRACT.read_text().split("Added by a `[camera]`")[1].split("\n")
+    camera_keys = {line.split("`")[1] for line in camera if line.startswith("| `")}
+    assert "clear_view_fraction" in camera_keys  # the synthetic runs have no camera
+    assert keys - set(summary) - camera_keys <= optional
 
 
 def test_shapes_and_units(run3d):
