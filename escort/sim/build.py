@@ -713,6 +713,13 @@ def build(scenario: Scenario) -> Parts:
             avoidance = AvoidanceParts(av, world, law, judge)
     camera = None
     if spec.camera is not None:
+        cv = spec.camera.clear_view
+        if cv is not None and cv.enabled and avoidance is not None and avoidance.law is None:
+            raise scenario.fail(
+                ["camera", "clear_view"],
+                'the line-of-sight term adds to the field law; with method = "cbf_qp" the QP is '
+                "the whole law (measure the view with clear_view off)",
+            )
         camera = build_camera(
             scenario,
             follower,

@@ -238,3 +238,14 @@ def test_several_targets_each_have_their_line_of_sight(tmp_path):
     assert not left_out[1, M : M + Kl].any()
     clear = log["line_of_sight_clear"].all(axis=1)
     assert result.summary["clear_view_fraction"] == pytest.approx(clear.mean(), abs=0.01)
+
+
+def test_the_term_with_the_barrier_qp_is_refused_naming_the_key():
+    """The line-of-sight term adds to the field law's output; the barrier QP has none."""
+    from escort.sim.build import build
+    from escort.sim.scenario import shipped_scenarios
+
+    path = shipped_scenarios()["ball-crossing"]
+    text = path.read_text().replace("[avoidance]\n", '[avoidance]\nmethod = "cbf_qp"\n', 1)
+    with pytest.raises(ScenarioError, match=r"camera\.clear_view: .*cbf_qp"):
+        build(load_scenario(path, text=text))
