@@ -44,6 +44,7 @@ from escort.geometry.checks import as_positive, as_segments, as_time
 from escort.geometry.mesh import convex_pieces, outer_polytope, polytope_to_coal
 from escort.geometry.obstacle import Obstacle, as_obstacles
 from escort.geometry.pair_grid import PairGrid
+from escort.geometry.ranges import DEFAULT_RANGE
 from escort.geometry.rfunctions import Intersection, Union
 from escort.geometry.shapes import (
     Box,
@@ -160,7 +161,7 @@ class ExactDistance:
         self,
         obstacles: Sequence[Obstacle | Shape],
         gjk_tolerance: float = 1e-9,
-        rho0: float = 0.3,
+        rho0: float = DEFAULT_RANGE,
     ):
         obs = as_obstacles(obstacles, "ExactDistance")
         self.obstacles = obs

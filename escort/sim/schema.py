@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, m
 from escort.control.follower import POSTURE_KD, POSTURE_KP
 from escort.control.inverse import EXTRA, REGION
 from escort.control.limits import BRAKING_TIME
+from escort.geometry.ranges import DEFAULT_RANGE
 from escort.spatial import quaternion_matrix, rpy_matrix
 
 
@@ -303,7 +304,7 @@ class AvoidanceSpec(Strict):
     field: Literal["distance", "ttc"] = "distance"
     eta: PositiveFloat = 1.0
     rho0: PositiveFloat = Field(
-        default=0.3, description="influence distance of the distance field (5.1), m"
+        default=DEFAULT_RANGE, description="influence distance of the distance field (5.1), m"
     )
     sensing_range: PositiveFloat | None = Field(
         default=None,

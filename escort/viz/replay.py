@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from escort.geometry.ranges import DEFAULT_RANGE
 from escort.viz.data import RunData, decimation_indices
 from escort.viz.palette import COLORS, DISTANCE_STOPS, obstacle_style
 from escort.viz.shapes import render_items, scene_shapes
@@ -208,7 +209,7 @@ def replay_payload(
             pose = _pose7(run.log[f"{role}_position"][idx], run.log[f"{role}_quaternion"][idx])
             pk.add(f"{role}_pose", pose)
     obstacles = _obstacles(run, idx, pk, resolution)
-    rho0 = run.rho0 or 0.3
+    rho0 = run.rho0 or DEFAULT_RANGE
     lines = _lines(run, idx, pk, rho0)
     if run.has_avoidance:
         pk.add("min_clearance", run.min_clearance()[idx])

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from escort.errors import EscortError
+from escort.geometry.ranges import DEFAULT_RANGE
 from escort.run_dir import dir_mode, replace_directory, write_atomic
 from escort.viz.data import RunData, load_run
 from escort.viz.figures import RUN_FIGURES, FigureInfo, write_run_figures
@@ -338,7 +339,7 @@ def _legend(meta: dict[str, Any]) -> str:
             + _swatch(COLORS["sight_blocked"], "blocked")
         )
     if meta.get("lines"):
-        items.append(_distance_scale(float(meta.get("rho0") or 0.3)))
+        items.append(_distance_scale(float(meta.get("rho0") or DEFAULT_RANGE)))
     return (
         '<div class="legend" id="viewer-legend" aria-label="legend of the 3-D view">'
         "<ul>" + "".join(items) + "</ul></div>"

@@ -26,6 +26,12 @@ from escort.geometry.fast_ops import dot, matvec, vecmat
 __all__ = ["DescentBatch"]
 
 
+#: Depth [m] inside rho0 beyond which the next step skips the broad phase: a batch that deep
+#: inside its range cannot leave it within one control step (5 cm in 1 ms is 50 m/s), so the
+#: broad phase would only confirm that it is near.
+NEAR_HYSTERESIS = 0.05
+
+
 class DescentBatch(Batch):
     """The thesis's steepest-descent estimator over all descent shapes (warm-started).
 
@@ -172,7 +178,7 @@ class DescentBatch(Batch):
             fresh |= far if m.landed is None else far & m.landed
         seg = inputs.segments
         dist = dist_axis - seg.radius[:, None]
-        self._near_prev = bool(dist.min() < inputs.rho0 - 0.05)
+        self._near_prev = bool(dist.min() < inputs.rho0 - NEAR_HYSTERESIS)
         Q = matvec(R, psi_r) + p
         Pw = seg.start[:, None, :] + s[..., None] * seg.axis[:, None, :]
         inputs.out.write(self.columns, dist, s, Pw, Q, matvec(R, N))

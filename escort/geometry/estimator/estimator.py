@@ -31,6 +31,7 @@ from escort.geometry.estimator.segments import SegmentBatch
 from escort.geometry.fast_ops import dot
 from escort.geometry.obstacle import Obstacle, as_obstacles
 from escort.geometry.pair_grid import PairGrid
+from escort.geometry.ranges import DEFAULT_RANGE
 from escort.geometry.shapes import Box, Capsule, HalfSpace, Primitive, Sphere
 
 __all__ = ["DistanceEstimator"]
@@ -77,7 +78,7 @@ class DistanceEstimator:
         obstacles: Sequence[Obstacle | Shape],
         n_segments: int,
         robot_radii: ArrayLike = 0.0,
-        rho0: float = 0.3,
+        rho0: float = DEFAULT_RANGE,
         *,
         step: str = "newton",
         iterations: int = 1,

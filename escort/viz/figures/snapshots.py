@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from escort.geometry import Shape
+from escort.geometry.ranges import DEFAULT_RANGE
 from escort.spatial import quaternion_matrices
 from escort.viz.data import RunData
 from escort.viz.plotting import (
@@ -205,7 +206,7 @@ def fig_planar_snapshots(run: RunData) -> Figure | None:
     axs = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 220), np.linspace(lo[1], hi[1], 220))
     grid = np.stack([gx, gy, np.zeros_like(gx)], axis=-1)
-    rho0 = run.rho0 or 0.3
+    rho0 = run.rho0 or DEFAULT_RANGE
     norm = Normalize(vmin=0.0, vmax=rho0)
     for ax, i in zip(axs.flat, idx, strict=False):
         _draw_obstacles(ax, run, grid, i)
