@@ -153,8 +153,8 @@ def _robot(K):
 
 def run_case(K, obstacles, links, steps, *, accuracy=False, closed_form=True):
     robot, radii = _robot(K)
-    est = DistanceEstimator(obstacles, K, radii, rho0=RHO0, closed_form=closed_form)
-    exact = ExactDistance(obstacles, rho0=RHO0)  # the benchmark scenes are coal primitives
+    est = DistanceEstimator(obstacles, K, radii, sensing_range=RHO0, closed_form=closed_form)
+    exact = ExactDistance(obstacles, sensing_range=RHO0)  # the benchmark scenes are coal primitives
     t_est, t_coal, errs = [], [], []
     for i in range(steps):
         t = i * DT
@@ -171,7 +171,7 @@ def run_case(K, obstacles, links, steps, *, accuracy=False, closed_form=True):
             ok = (ex.distance > 1e-4) & (ex.distance <= RHO0)
             errs.append(np.abs(c.distance - ex.distance)[ok])
         t_est.append((t1 - t0) * 1e-3)
-    pair = [DistanceEstimator(obstacles, K, radii, rho0=RHO0, closed_form=closed_form)
+    pair = [DistanceEstimator(obstacles, K, radii, sensing_range=RHO0, closed_form=closed_form)
             for _ in range(2)]  # fmt: skip
     t_pair = np.zeros((steps, 2))  # [unchecked, checked] [us]
     for i in range(steps):

@@ -161,12 +161,12 @@ class ExactDistance:
         self,
         obstacles: Sequence[Obstacle | Shape],
         gjk_tolerance: float = 1e-9,
-        rho0: float = DEFAULT_RANGE,
+        sensing_range: float = DEFAULT_RANGE,
     ):
         obs = as_obstacles(obstacles, "ExactDistance")
         self.obstacles = obs
         self.M = len(obs)
-        self.rho0 = as_positive(rho0, "ExactDistance: rho0")
+        self.sensing_range = as_positive(sensing_range, "ExactDistance: sensing_range")
         self._pieces = []  # (owner, geometry, R0, p0)
         for m, o in enumerate(obs):
             try:
@@ -293,7 +293,7 @@ class ExactDistance:
             P,
             ex.obstacle_point,
             ex.normal,
-            mask & (ex.distance <= self.rho0),
+            mask & (ex.distance <= self.sensing_range),
             ex.distance < 0.0,
             rad.copy(),
         )

@@ -32,7 +32,7 @@ class PairGrid:
             :meth:`robot_surface_point` for the capsule surface).
         obstacle_point: (K, M, 3) [m] the closest point on the obstacle surface.
         normal: (K, M, 3) unit, from the obstacle towards the robot.
-        active: (K, M) bool: unmasked and within ``rho0`` (the broad phase's survivors).
+        active: (K, M) bool: unmasked and within the sensing range (the broad phase's survivors).
         penetrating: (K, M) bool: distance < 0.
         robot_radius: (K,) [m] the capsule radii used.
     """

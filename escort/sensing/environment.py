@@ -61,7 +61,7 @@ class EstimatorSensor:
             list(obstacles),
             bodies.K,
             bodies.radii,
-            rho0=sensing_range,
+            sensing_range=sensing_range,
             pair_mask=mask,
             **(options or {}),
         )

@@ -155,7 +155,11 @@ CATALOGUE = [
     ("closest_points", lambda: closest_points(Sphere(), [2, 0, 0], [3, 0, 0], -0.1), r"radius"),
     ("closest_points", lambda: closest_points("ball", [2, 0, 0], [3, 0, 0]), r"points: shape"),
     # the estimator
-    ("DistanceEstimator", lambda: DistanceEstimator([Sphere()], 2, rho0=INF), r"rho0"),
+    (
+        "DistanceEstimator",
+        lambda: DistanceEstimator([Sphere()], 2, sensing_range=INF),
+        r"sensing_range",
+    ),
     ("DistanceEstimator", lambda: DistanceEstimator([Sphere()], 2, k1=NAN), r"k1"),
     ("DistanceEstimator", lambda: DistanceEstimator([Sphere()], 2, iterations="a"), r"iterat"),
     ("DistanceEstimator", lambda: DistanceEstimator([Sphere()], 2, robot_radii=NAN), r"radii"),
@@ -188,7 +192,11 @@ CATALOGUE = [
         r"pair_mask",
     ),
     # coal
-    ("ExactDistance", lambda: ExactDistance([Sphere()], rho0=NAN), r"ExactDistance: rho0"),
+    (
+        "ExactDistance",
+        lambda: ExactDistance([Sphere()], sensing_range=NAN),
+        r"ExactDistance: sensing_range",
+    ),
     (
         "ExactDistance.distances",
         lambda: _exact().distances(0.0, _with(SEG, (0, 1, 1), NAN)),
@@ -377,7 +385,9 @@ def test_estimator_update_takes_every_finite_input_and_refuses_the_rest(closed_f
             "intersection",
         )
     ]
-    est = DistanceEstimator(obstacles, 3, [0.0, 0.05, 0.1], rho0=1.0, closed_form=closed_form)
+    est = DistanceEstimator(
+        obstacles, 3, [0.0, 0.05, 0.1], sensing_range=1.0, closed_form=closed_form
+    )
     for i in range(3):  # the warm start carries over from one random pose to the next
         seg, vel = data.draw(_segments(3)), data.draw(_segments(3))
         c = est.update(1e-3 * i, seg, vel)

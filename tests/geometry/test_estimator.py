@@ -64,7 +64,7 @@ def _oracle(obstacles, seg, radii):
 @pytest.mark.parametrize("kind", sorted(PRIMITIVES))
 def test_matches_coal_on_1000_random_poses(kind, closed_form, rng):
     obstacles, seg, radii = _scene(kind, rng)
-    est = DistanceEstimator(obstacles, len(seg), radii, rho0=10.0, closed_form=closed_form)
+    est = DistanceEstimator(obstacles, len(seg), radii, sensing_range=10.0, closed_form=closed_form)
     c = est.converge(0.0, seg, max_iterations=300)
     ex = _oracle(obstacles, seg, radii)
     assert isinstance(c, PairGrid)
@@ -139,7 +139,9 @@ ALL_SHAPES = {
 def test_degenerate_cases_never_nan(name, closed_form, step):
     shape = ALL_SHAPES[name]
     seg = _degenerate_segments(shape)
-    est = DistanceEstimator([shape], len(seg), 0.02, rho0=5.0, closed_form=closed_form, step=step)
+    est = DistanceEstimator(
+        [shape], len(seg), 0.02, sensing_range=5.0, closed_form=closed_form, step=step
+    )
     vel = np.ones_like(seg)
     for _ in range(30):
         c = est.update(0.0, seg, vel)
@@ -169,7 +171,7 @@ def test_tracks_an_obstacle_moving_at_1_m_per_s(shape, closed_form):
     """At 1 kHz, warm-started, one iteration per step: error below 1 mm after 50 ms."""
     seg = np.array([[[0.0, -0.5, 0.0], [0.0, 0.5, 0.3]]])
     ob = Obstacle(shape, Linear([-0.6, 0.0, 0.55], [1.0, 0.0, 0.0]))
-    est = DistanceEstimator([ob], 1, 0.05, rho0=1.0, closed_form=closed_form)
+    est = DistanceEstimator([ob], 1, 0.05, sensing_range=1.0, closed_form=closed_form)
     exact = ExactDistance([ob], gjk_tolerance=1e-10)
     errors = []
     for i in range(1201):
@@ -184,7 +186,7 @@ def test_tracks_an_obstacle_moving_at_1_m_per_s(shape, closed_form):
 def test_boxes_in_closed_form_too(rng):
     """``closed_form="all"``: boxes by the exact segment-box closed form, equal to coal."""
     obstacles, seg, radii = _scene("box", rng)
-    est = DistanceEstimator(obstacles, len(seg), radii, rho0=10.0, closed_form="all")
+    est = DistanceEstimator(obstacles, len(seg), radii, sensing_range=10.0, closed_form="all")
     assert est.method(0) == "box"
     c = est.update(0.0, seg)  # exact at once: no iterations
     ex = _oracle(obstacles, seg, radii)
@@ -207,7 +209,7 @@ def test_composite_finds_the_right_piece(rng):
     a = rng.uniform(-1.5, 1.5, size=(200, 3))
     seg = np.stack([a, a + rng.normal(size=(200, 3)) * 0.3], axis=1)
     for closed_form in (True, False):
-        est = DistanceEstimator(obstacles, 200, 0.0, rho0=10.0, closed_form=closed_form)
+        est = DistanceEstimator(obstacles, 200, 0.0, sensing_range=10.0, closed_form=closed_form)
         c = est.converge(0.0, seg)
         ex = _oracle(obstacles, seg, np.zeros(200))
         clear = ex.distance > 1e-6
@@ -253,7 +255,7 @@ def test_planar_robot_near_2d_shapes(rng):
     a = rng.uniform(-1.5, 1.5, size=(30, 2))
     b = a + rng.normal(size=(30, 2)) * 0.4
     seg2 = np.stack([a, b], axis=1)
-    est = DistanceEstimator(obs, 30, 0.0, rho0=10.0)
+    est = DistanceEstimator(obs, 30, 0.0, sensing_range=10.0)
     c = est.converge(0.0, seg2)  # (K, 2, 2) planar segments are accepted
     assert np.all(c.normal[..., 2] == 0.0)
     assert np.all(c.robot_point[..., 2] == 0.0)
@@ -267,7 +269,7 @@ def test_planar_robot_near_2d_shapes(rng):
     assert c.distance[ok, 3] == pytest.approx(ref[ok], abs=2e-4)  # the sampling's resolution
     assert np.all(c.distance[ok, 3] <= ref[ok] + 1e-9)  # and never above the sampled boundary
     # The descent alone (no closed forms) agrees in the plane too.
-    est_d = DistanceEstimator(obs, 30, 0.0, rho0=10.0, closed_form=False)
+    est_d = DistanceEstimator(obs, 30, 0.0, sensing_range=10.0, closed_form=False)
     cd = est_d.converge(0.0, seg2)
     assert cd.distance[:, :3][clear] == pytest.approx(ex.distance[clear], abs=1e-6)
     assert np.all(cd.normal[..., 2] == 0.0)
@@ -287,11 +289,11 @@ def test_d_dot_is_the_rate_of_the_distance(kind, closed_form):
         return np.array([[a0 + va * t, a1 + vb * t]])
 
     def dist(t):
-        e = DistanceEstimator([ob], 1, 0.01, rho0=10.0, closed_form=closed_form)
+        e = DistanceEstimator([ob], 1, 0.01, sensing_range=10.0, closed_form=closed_form)
         return e.converge(t, seg(t)).distance[0, 0]
 
     for t in (0.1, 0.5):
-        e = DistanceEstimator([ob], 1, 0.01, rho0=10.0, closed_form=closed_form)
+        e = DistanceEstimator([ob], 1, 0.01, sensing_range=10.0, closed_form=closed_form)
         e.converge(t, seg(t))
         c = e.update(t, seg(t), np.array([[va, vb]]))
         assert c.distance[0, 0] > 0.01
@@ -302,14 +304,14 @@ def test_broad_phase_far_pairs_are_inactive_lower_bounds():
     far = Obstacle(Ellipsoid([0, 0, 0], [0.2, 0.1, 0.1]), Static([5.0, 0.0, 0.0]))
     near = Obstacle(Ellipsoid([0, 0, 0], [0.2, 0.1, 0.1]), Static([0.5, 0.0, 0.0]))
     seg = np.array([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]])
-    est = DistanceEstimator([far], 1, 0.02, rho0=0.5)
+    est = DistanceEstimator([far], 1, 0.02, sensing_range=0.5)
     c = est.update(0.0, seg)
     true = ExactDistance([far]).distances(0.0, seg, 0.02).distance
     assert not c.active[0, 0]
     assert c.distance[0, 0] > 0.5
     assert c.distance[0, 0] <= true[0, 0]
     assert est.batches[0].fresh.all()  # not iterated: its state waits
-    both = DistanceEstimator([far, near], 1, 0.02, rho0=0.5)
+    both = DistanceEstimator([far, near], 1, 0.02, sensing_range=0.5)
     c = both.converge(0.0, seg)
     assert c.active.tolist() == [[False, True]]
 
@@ -318,7 +320,7 @@ def test_keeps_tracking_when_an_obstacle_comes_near():
     ob = Obstacle(Ellipsoid([0, 0, 0], [0.2, 0.15, 0.1], [0.2, 0.3, 0.1]),
                   Linear([3.0, 0.1, 0.2], [-1.0, 0.0, 0.0]))  # fmt: skip
     seg = np.array([[[0.0, -0.3, 0.0], [0.0, 0.3, 0.0]]])
-    est = DistanceEstimator([ob], 1, 0.03, rho0=0.3)
+    est = DistanceEstimator([ob], 1, 0.03, sensing_range=0.3)
     exact = ExactDistance([ob])
     skipped = False
     for i in range(2900):
@@ -341,7 +343,7 @@ def test_pair_mask_and_contacts_helpers():
     ball = Sphere([0.5, 0, 0.5], 0.1)
     seg = np.array([[[0, 0, 0], [0, 0, 0.3]], [[0, 0, 0.3], [0.3, 0, 0.5]]], float)
     mask = np.array([[False, True], [True, True]])
-    est = DistanceEstimator([floor, ball], 2, [0.05, 0.04], rho0=1.0, pair_mask=mask)
+    est = DistanceEstimator([floor, ball], 2, [0.05, 0.04], sensing_range=1.0, pair_mask=mask)
     c = est.update(0.0, seg)
     assert c.active.tolist() == [[False, True], [True, True]]
     assert c.penetrating[0, 0]  # the base column stands in the floor
@@ -364,10 +366,10 @@ def test_sliding_rule_chatters_and_newton_does_not():
     seg = np.array([[[0.6, -0.3, 0.1], [0.5, 0.4, 0.3]]])
     d_true = ExactDistance([shape], gjk_tolerance=1e-12).distances(0.0, seg, 0.0).distance[0, 0]
     k, h = 1.0, 1e-3
-    raw = DistanceEstimator([shape], 1, 0.0, rho0=5.0, step="sliding", k1=k, k2=k,
+    raw = DistanceEstimator([shape], 1, 0.0, sensing_range=5.0, step="sliding", k1=k, k2=k,
                             project=False)  # fmt: skip
-    proj = DistanceEstimator([shape], 1, 0.0, rho0=5.0, step="sliding", k1=k, k2=k)
-    new = DistanceEstimator([shape], 1, 0.0, rho0=5.0)
+    proj = DistanceEstimator([shape], 1, 0.0, sensing_range=5.0, step="sliding", k1=k, k2=k)
+    new = DistanceEstimator([shape], 1, 0.0, sensing_range=5.0)
     d_raw, d_proj, moves = [], [], []
     prev = None
     for _ in range(2000):
@@ -409,7 +411,7 @@ def test_closest_points_one_off_queries(rng):
         ({"n_segments": 0}, "n_segments"),
         ({"robot_radii": [0.1, 0.2, 0.3]}, "robot_radii"),
         ({"robot_radii": -0.1}, "robot_radii"),
-        ({"rho0": 0.0}, "rho0"),
+        ({"sensing_range": 0.0}, "sensing_range"),
         ({"step": "armijo"}, "step"),
         ({"iterations": 0}, "iterations"),
         ({"k1": -1.0}, "k1"),
@@ -451,8 +453,8 @@ def test_sub_steps_and_reset(step):
     shape = Ellipsoid([0, 0, 0], [0.3, 0.2, 0.25], [0.2, 0.1, 0.3])
     seg = np.array([[[0.6, -0.3, 0.1], [0.5, 0.4, 0.3]]])
     d_true = closest_points(shape, seg[:, 0], seg[:, 1]).distance[0]
-    one = DistanceEstimator([shape], 1, rho0=5.0, step=step)
-    three = DistanceEstimator([shape], 1, rho0=5.0, step=step, iterations=3)
+    one = DistanceEstimator([shape], 1, sensing_range=5.0, step=step)
+    three = DistanceEstimator([shape], 1, sensing_range=5.0, step=step, iterations=3)
     for _ in range(4):
         d1 = one.update(0.0, seg, dt=1e-3).distance[0, 0]
         d3 = three.update(0.0, seg, dt=1e-3).distance[0, 0]

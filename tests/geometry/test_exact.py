@@ -53,7 +53,7 @@ def test_coal_agrees_with_the_estimator(shape, rng):
     a[:, 2] *= 0.3
     seg = np.stack([a, a + rng.normal(size=(60, 3)) * 0.3], axis=1)
     ex = ExactDistance([shape], gjk_tolerance=1e-11).distances(0.0, seg, 0.02)
-    est = DistanceEstimator([shape], 60, 0.02, rho0=10.0).converge(0.0, seg)
+    est = DistanceEstimator([shape], 60, 0.02, sensing_range=10.0).converge(0.0, seg)
     clear = ex.distance > 1e-6
     assert ex.distance[clear] == pytest.approx(est.distance[clear], abs=1e-6)
     assert np.all(np.isfinite(ex.normal))
@@ -95,8 +95,8 @@ def test_update_returns_contacts_like_the_estimator():
     seg = np.array([[[0.0, -0.3, 0.2], [0.1, 0.3, 0.4]], [[0.0, 0.0, 0.0], [0.0, 0.0, 0.3]]])
     vel = np.array([[[0.1, 0, 0], [0.0, 0.2, 0]], [[0, 0, 0], [0, 0, 0.1]]])
     radii = [0.03, 0.05]
-    ex = ExactDistance([ob], gjk_tolerance=1e-11, rho0=5.0)
-    est = DistanceEstimator([ob], 2, radii, rho0=5.0)
+    ex = ExactDistance([ob], gjk_tolerance=1e-11, sensing_range=5.0)
+    est = DistanceEstimator([ob], 2, radii, sensing_range=5.0)
     est.converge(0.7, seg)
     a = ex.update(0.7, seg, vel, radii=radii)
     b = est.update(0.7, seg, vel)

@@ -149,7 +149,7 @@ def test_moving_and_static_obstacles_rates_and_distances(rng):
     pairs = CoalPairs(
         FollowerBodies(follower, whole_robot=True), obstacles=obstacles, sensing_range=RANGE
     )
-    oracle = ExactDistance(obstacles, rho0=RANGE)
+    oracle = ExactDistance(obstacles, sensing_range=RANGE)
     h = 1e-6
     for _ in range(40):
         t0 = rng.uniform(0, 5)

@@ -26,7 +26,7 @@ a fixed number of numpy calls whatever the number of pairs. The descent state (p
 in each obstacle's own frame, so it follows the obstacle's motion for free; only the robot's
 motion has to be tracked.
 
-Broad phase: a pair whose bounding-sphere distance exceeds ``rho0`` is inactive; a descent
+Broad phase: a pair whose bounding-sphere distance exceeds the sensing range is inactive; a descent
 batch whose pairs are all inactive is not iterated at all (its state is frozen and restarted
 when it comes near), and the inactive pairs of an iterated batch ride along at the marginal
 cost of one more array element.

@@ -28,7 +28,7 @@ class BatchInput(NamedTuple):
     rotation: np.ndarray  # (C, 3, 3) world rotation of each column's (canonical) frame
     origin: np.ndarray  # (C, 3) [m] world origin of each column's frame
     mask: np.ndarray | None  # (K, C) bool, False: never active; None: every pair may be
-    rho0: float  # [m] the influence distance
+    sensing_range: float  # [m] pairs farther apart are inactive
     dt: float  # [s] since the last update (the "sliding" rule's step)
     out: ColumnBuffers  # (K, C) buffers every batch writes its slice of
 

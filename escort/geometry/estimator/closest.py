@@ -68,7 +68,7 @@ def closest_points(
     seg = np.stack([a.reshape(-1, a.shape[-1]), b.reshape(-1, b.shape[-1])], axis=1)
     if planar:
         seg = np.concatenate([seg, np.zeros((*seg.shape[:-1], 1))], axis=-1)
-    options.setdefault("rho0", 1e9)
+    options.setdefault("sensing_range", 1e9)
     est = DistanceEstimator([shape], max(seg.shape[0], 1), radius, **options)
     c = est.converge(0.0, seg, max_iterations=max_iterations, tol=tol)
     d = c.distance[:, 0].reshape(lead)

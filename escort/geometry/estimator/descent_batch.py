@@ -8,8 +8,9 @@ update (``iterations`` sub-steps) tracks the closest points from the previous st
 
 Around the kernel this batch keeps the warm start, starts new pairs on the bounding sphere on
 the segment's side (section 4.3.1), restarts points found on the far side of a convex piece,
-skips the whole batch while every pair is beyond ``rho0`` (reporting the bounding-sphere lower
-bound), and estimates the depth when the segment axis enters the shape.
+skips the whole batch while every pair is beyond the sensing range (reporting the
+bounding-sphere lower bound), and estimates the depth when the segment axis enters the
+shape.
 """
 
 from __future__ import annotations
@@ -26,9 +27,9 @@ from escort.geometry.fast_ops import dot, matvec, vecmat
 __all__ = ["DescentBatch"]
 
 
-#: Depth [m] inside rho0 beyond which the next step skips the broad phase: a batch that deep
-#: inside its range cannot leave it within one control step (5 cm in 1 ms is 50 m/s), so the
-#: broad phase would only confirm that it is near.
+#: Depth [m] inside the sensing range beyond which the next step skips the broad phase: a
+#: batch that deep inside its range cannot leave it within one control step (5 cm in 1 ms is
+#: 50 m/s), so the broad phase would only confirm that it is near.
 NEAR_HYSTERESIS = 0.05
 
 
@@ -178,7 +179,7 @@ class DescentBatch(Batch):
             fresh |= far if m.landed is None else far & m.landed
         seg = inputs.segments
         dist = dist_axis - seg.radius[:, None]
-        self._near_prev = bool(dist.min() < inputs.rho0 - NEAR_HYSTERESIS)
+        self._near_prev = bool(dist.min() < inputs.sensing_range - NEAR_HYSTERESIS)
         Q = matvec(R, psi_r) + p
         Pw = seg.start[:, None, :] + s[..., None] * seg.axis[:, None, :]
         inputs.out.write(self.columns, dist, s, Pw, Q, matvec(R, N))
@@ -223,10 +224,10 @@ class DescentBatch(Batch):
     def _all_far(
         self, inputs: BatchInput, A: np.ndarray, U: np.ndarray, R: np.ndarray, p: np.ndarray
     ) -> bool:
-        """Whether every unmasked pair is beyond rho0 by its bounding sphere; if so the batch
-        reports that lower bound and its state waits (restarted when it comes near)."""
+        """Whether every unmasked pair is beyond the sensing range by its bounding sphere; if so
+        the batch reports that lower bound and its state waits (restarted when it comes near)."""
         s_c, dvec, dc, lower = self._broad_phase(inputs, A, U)
-        near = lower <= inputs.rho0
+        near = lower <= inputs.sensing_range
         if inputs.mask is not None:
             near &= inputs.mask[:, self.columns]
         if near.any():

@@ -50,7 +50,8 @@ class DistanceEstimator:
         obstacles: :class:`Obstacle` s (a bare :class:`Shape` is a static obstacle).
         n_segments: K, the number of robot capsules (segments).
         robot_radii: capsule radii [m], a float or (K,).
-        rho0: influence distance [m]: pairs farther apart are inactive (thesis 5.1).
+        sensing_range: [m] pairs farther apart are inactive (the sensing range; by default
+            the distance field's influence distance rho0 of 5.1).
         step: descent step rule, ``"newton"`` (default: variable step, no chatter, quadratic
             convergence; one iteration per 1 kHz step tracks to well under a millimetre) or
             ``"sliding"`` (the thesis's fixed-gain Euler step; chatters by ~K h).
@@ -78,7 +79,7 @@ class DistanceEstimator:
         obstacles: Sequence[Obstacle | Shape],
         n_segments: int,
         robot_radii: ArrayLike = 0.0,
-        rho0: float = DEFAULT_RANGE,
+        sensing_range: float = DEFAULT_RANGE,
         *,
         step: str = "newton",
         iterations: int = 1,
@@ -96,7 +97,7 @@ class DistanceEstimator:
         K = self.K = as_count(n_segments, f"{owner}: n_segments")
         self.M = len(obs)
         self.radii = _radii(robot_radii, K)
-        self.rho0 = as_positive(rho0, f"{owner}: rho0")
+        self.sensing_range = as_positive(sensing_range, f"{owner}: sensing_range")
         self.params = DescentParams(step, iterations, k1, k2, project, step_cap, damping).checked(
             owner
         )
@@ -209,7 +210,7 @@ class DistanceEstimator:
             self.frames.column_rotation,
             self.frames.column_origin,
             layout.column_mask(mask),
-            self.rho0,
+            self.sensing_range,
             float(dt),
             ColumnBuffers.empty(self.K, layout.n_columns),
         )
@@ -217,7 +218,7 @@ class DistanceEstimator:
             batch.compute(inputs)
         dist, s, P, Q, N = layout.gather(inputs.out)
         d_dot = self._distance_rate(s, Q, N, segment_velocities, spin)
-        active = dist <= self.rho0
+        active = dist <= self.sensing_range
         if mask is not None:
             active &= mask
         return PairGrid(dist, d_dot, s, P, Q, N, active, dist < 0.0, self.radii)
