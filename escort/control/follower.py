@@ -108,13 +108,17 @@ def positive(name: str, value: float) -> float:
 
 
 def enforce_limits(
-    limits: JointLimits | None, out: ControlOutput, kin: Kinematics
+    limits: JointLimits | None,
+    out: ControlOutput,
+    kin: Kinematics,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> ControlOutput:
-    """``out`` with its joint acceleration clipped to the joint limits' envelope and its
-    torque recomputed, M ddq + C dq + G (the plant clips what exceeds the torque limits)."""
+    """``out`` with its joint acceleration clipped to the joint limits' envelope (``bounds``:
+    its range at this state, when the caller has it) and its torque recomputed,
+    M ddq + C dq + G (the plant clips what exceeds the torque limits)."""
     if limits is None:
         return out
-    ddq = limits.enforce(out.ddq, kin.q, kin.dq)
+    ddq = limits.enforce(out.ddq, kin.q, kin.dq, bounds)
     if ddq is out.ddq:
         return out
     M, h = kin.dynamics()
@@ -238,7 +242,7 @@ class TaskSpaceController(FollowerController):
             ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
             U = effort.tracking * U_track + effort.avoidance * U_avoid
             out = ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)
-        return enforce_limits(self.limits, out, kin)
+        return enforce_limits(self.limits, out, kin, bounds)
 
     def _posture_term(self, factor: DampedFactor, kin: Kinematics) -> np.ndarray | float:
         """(I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)), or 0 when both gains

@@ -99,4 +99,4 @@ class JointSpaceController(FollowerController):
             ddq = track + avoid
             M, h = kin.dynamics()
             out = ControlOutput(M @ ddq + h, ddq, ddq, error)
-        return enforce_limits(self.limits, out, kin)
+        return enforce_limits(self.limits, out, kin, bounds)

@@ -78,15 +78,13 @@ class JointEnvelope:
         self.lower = np.where(bounded, lower, -np.inf)
         self.upper = np.where(bounded, upper, np.inf)
         self.rate = 1.0 / time_constant
+        self.two_a = 2.0 * self.deceleration
 
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(v_low, v_high) (nq,) [rad/s]: the envelope at q (module docstring)."""
-        two_a = 2.0 * self.deceleration
-        with np.errstate(invalid="ignore"):
-            high = np.sqrt(two_a * np.abs(self.upper - q)) * np.sign(self.upper - q)
-            low = np.sqrt(two_a * np.abs(q - self.lower)) * np.sign(q - self.lower)
-        high = np.where(np.isfinite(self.upper), high, np.inf)
-        low = np.where(np.isfinite(self.lower), low, np.inf)
+        gap_high, gap_low = self.upper - q, q - self.lower  # inf where unbounded
+        high = np.copysign(np.sqrt(self.two_a * np.abs(gap_high)), gap_high)
+        low = np.copysign(np.sqrt(self.two_a * np.abs(gap_low)), gap_low)
         return -np.minimum(self.speed, low), np.minimum(self.speed, high)
 
     def bounds(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,20 +95,36 @@ class JointEnvelope:
         a limit (at most a), so that a joint following the curve does not lag behind it by
         a tau and overshoot its limit by about that speed times tau."""
         v_low, v_high = self.velocity_bounds(q)
-        a = self.deceleration
-        with np.errstate(divide="ignore", invalid="ignore"):
-            on_high = np.abs(v_high) < self.speed
-            along_high = np.where(on_high, np.clip(dq / np.abs(v_high), 0.0, 1.0), 0.0)
-            on_low = np.abs(v_low) < self.speed
-            along_low = np.where(on_low, np.clip(-dq / np.abs(v_low), 0.0, 1.0), 0.0)
-        lo = (v_low - dq) * self.rate + a * np.nan_to_num(along_low, nan=1.0)
-        hi = (v_high - dq) * self.rate - a * np.nan_to_num(along_high, nan=1.0)
+        lo = (v_low - dq) * self.rate
+        hi = (v_high - dq) * self.rate
+        on_high = np.abs(v_high) < self.speed
+        if on_high.any():
+            hi = hi - self.deceleration * np.where(on_high, _along(dq, v_high), 0.0)
+        on_low = np.abs(v_low) < self.speed
+        if on_low.any():
+            lo = lo + self.deceleration * np.where(on_low, _along(-dq, v_low), 0.0)
         return lo, np.maximum(hi, lo)
 
-    def clip(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """``ddq`` (nq,) [rad/s^2] clipped to the envelope's range at (q, dq)."""
-        lo, hi = self.bounds(q, dq)
+    def clip(
+        self,
+        ddq: np.ndarray,
+        q: np.ndarray,
+        dq: np.ndarray,
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """``ddq`` (nq,) [rad/s^2] clipped to the envelope's range at (q, dq) (``bounds``:
+        that range, when the caller has it)."""
+        lo, hi = self.bounds(q, dq) if bounds is None else bounds
         return np.minimum(np.maximum(ddq, lo), hi)
+
+
+def _along(towards: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """How far along its braking curve a joint moving at ``towards`` [rad/s] towards a limit
+    is, where the curve allows ``v``: towards / |v| in [0, 1] (at |v| = 0: 1, unless moving
+    away)."""
+    r = np.abs(v)
+    safe = np.where(r > 0.0, r, 1.0)
+    return np.where(r > 0.0, np.clip(towards / safe, 0.0, 1.0), (towards >= 0.0) * 1.0)
 
 
 class JointLimits:
@@ -130,9 +144,16 @@ class JointLimits:
         """The envelope's (lo, hi) joint accelerations [rad/s^2] at (q, dq), or None."""
         return None if self.envelope is None else self.envelope.bounds(q, dq)
 
-    def enforce(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """``ddq`` clipped to the envelope (the same array when nothing was clipped)."""
+    def enforce(
+        self,
+        ddq: np.ndarray,
+        q: np.ndarray,
+        dq: np.ndarray,
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """``ddq`` clipped to the envelope (the same array when nothing was clipped);
+        ``bounds`` the envelope's range at (q, dq) when the caller has it."""
         if self.envelope is None:
             return ddq
-        clipped = self.envelope.clip(ddq, q, dq)
+        clipped = self.envelope.clip(ddq, q, dq, bounds)
         return ddq if np.array_equal(clipped, ddq) else clipped
