@@ -43,6 +43,7 @@ MotionKind = Literal[
     "static", "linear", "circular", "oscillating", "waypoints", "rotating", "swing"
 ]
 Target = Literal["segment", "reference", "link"]
+Method = Literal["field", "cbf_qp", "velocity_damper"]
 
 SHAPE_KINDS: tuple[ShapeKind, ...] = get_args(ShapeKind)
 MOTION_KINDS: tuple[MotionKind, ...] = get_args(MotionKind)
@@ -104,6 +105,23 @@ class Envelope(BaseModel):
     trap: float = Field(default=0.0, ge=0, le=1, description="chance of a U-shaped trap")
     passage: float = Field(default=0.0, ge=0, le=1, description="chance of a narrow passage")
     torque_limits: bool = True
+    method: Method = Field(
+        default="field",
+        description="the avoidance law of every scene: the thesis's fields, the barrier QP "
+        "(cbf_qp) or its velocity-damper variant; the law draws nothing, so the same seed "
+        "gives the same scenes for each law, to compare scene by scene",
+    )
+    camera: bool = Field(
+        default=True,
+        description="the follower carries a camera ([camera], its defaults) in the look_at "
+        "and offset scenes, whose tool looks at the leader's tool: its line of sight is "
+        "measured (docs/clear-view.md)",
+    )
+    clear_view: bool = Field(
+        default=False,
+        description="that camera's line-of-sight term on ([camera.clear_view]); needs "
+        "camera and method = field",
+    )
 
     @model_validator(mode="after")
     def _ranges(self) -> Envelope:
@@ -111,6 +129,10 @@ class Envelope(BaseModel):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"{name}: needs 0 <= low <= high, got [{lo}, {hi}]")
+        if self.clear_view and not self.camera:
+            raise ValueError("clear_view: needs camera = true")
+        if self.clear_view and self.method != "field":
+            raise ValueError("clear_view: the line-of-sight term runs with method = 'field' only")
         return self
 
 

@@ -12,6 +12,10 @@
    from its file),
 4. writes the tables and the page (escort.campaign.page).
 
+Every record carries the digest of the code that ran it (escort.provenance), and
+campaign.json the digest of the last run; resuming with other code warns, and the page
+counts the records of each version.
+
 Executors: an embedded ``distributed.LocalCluster`` with one single-threaded worker process
 per core (``workers`` to choose), an existing cluster (``scheduler`` = its address, e.g.
 ``tcp://host:8786``), or ``serial`` (this process, no Dask: for references and debugging).
@@ -39,6 +43,7 @@ from escort.campaign.spec import Campaign
 from escort.campaign.store import CampaignStore
 from escort.campaign.worker import SceneTask, run_scene
 from escort.errors import EscortError
+from escort.provenance import source_digest
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -296,6 +301,18 @@ def _keep_worst(store: CampaignStore, campaign: Campaign, ex: Executor, progress
     return kept
 
 
+def _warn_other_code(store: CampaignStore, code: str, console: Console) -> None:
+    """Say so when finished records of the directory come from other code than ``code``
+    (a resume after an edit): they are kept, and the page counts each version."""
+    other = [r["stem"] for r in store.records() if r.get("code") != code]
+    if other:
+        console.print(
+            f"[yellow]warning[/]: {store.root}: {len(other)} finished scene(s) were run by "
+            f"other code than this escort ({code}); they are kept and not rerun. Give a new "
+            "directory for a campaign of one version."
+        )
+
+
 def run_campaign(
     campaign: Campaign,
     out: Path | str,
@@ -310,8 +327,10 @@ def run_campaign(
     from escort.campaign.page import write_page
 
     store = CampaignStore(out)
-    store.open(campaign.description() | {"n": campaign.n, "escort": __version__})
+    code = source_digest()
+    store.open(campaign.description() | {"n": campaign.n, "escort": __version__, "code": code})
     console = console or Console(stderr=True)
+    _warn_other_code(store, code, console)
     with executor(scheduler, workers, serial) as ex, _progress(console, quiet) as progress:
         generated = _generation(store, campaign, ex, progress)
         ran = _runs(store, campaign, ex, progress)

@@ -122,12 +122,17 @@ def _text(
         "objective": layout.tables["objective"],
         "obstacles": obstacles,
         "avoidance": layout.tables["avoidance"],
+        "camera": layout.tables.get("camera", {}),
         "output": {"log_rate_hz": LOG_RATE_HZ},
     }
     if not obstacles:
         del data["obstacles"]
+    if "camera" not in layout.tables:
+        del data["camera"]
     return toml_document(
-        data, header=header, subtables=("leader.trajectory", "follower.controller")
+        data,
+        header=header,
+        subtables=("leader.trajectory", "follower.controller", "camera.clear_view"),
     )
 
 

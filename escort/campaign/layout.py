@@ -382,7 +382,23 @@ def _avoidance(rng: np.random.Generator, env: Envelope) -> Table:
         "leader_links": True,
         "self_collision": True,
     }
+    if env.method != "field":  # after the draws: every law gets the same scenes
+        table["method"] = "cbf_qp"
+    if env.method == "velocity_damper":
+        table["constraint"] = "velocity_damper"
     return table
+
+
+#: Objectives whose follower tool looks at the leader's tool along its z axis, the camera's
+#: optical axis under its default mount (mirror puts the tool on the leader's: no view).
+CAMERA_OBJECTIVES = ("look_at", "offset")
+
+
+def _camera(env: Envelope, objective_kind: str) -> Table | None:
+    """The [camera] table of a scene (envelope.camera), or None."""
+    if not env.camera or objective_kind not in CAMERA_OBJECTIVES:
+        return None
+    return {"clear_view": {"enabled": True}} if env.clear_view else {}
 
 
 def _robot_table(name: str, base_table: Table, branch: str, limits: np.ndarray | None) -> Table:
@@ -456,6 +472,9 @@ def draw_layout(rng: np.random.Generator, env: Envelope, duration: float, stem: 
         "objective": objective_table,
         "avoidance": _avoidance(rng, env),
     }
+    camera = _camera(env, objective_kind)
+    if camera is not None:
+        tables["camera"] = camera
     params = {
         "follower": follower_name,
         "leader": leader_name,
@@ -463,8 +482,10 @@ def draw_layout(rng: np.random.Generator, env: Envelope, duration: float, stem: 
         "bearing_deg": bearing,
         "trajectory": kind,
         "objective": objective_kind,
+        "method": env.method,
         "field": tables["avoidance"]["field"],
         "rho0_m": tables["avoidance"]["rho0"],
+        "camera": camera is not None,
         "follower_branch": tables["follower"]["initial"]["branch"],
     }
     return Layout(tables, params, times, leader_poses, reference_poses, follower, leader, files)

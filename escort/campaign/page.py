@@ -314,6 +314,49 @@ def _rates_section(records: list[Record]) -> str:
     return _table(header, rows)
 
 
+#: The clear-view goal (issue 14): the target in clear sight this share of the time.
+CLEAR_VIEW_GOAL = 0.99
+
+
+def _clear_view_section(records: list[Record]) -> str:
+    """The camera scenes' line of sight (docs/clear-view.md): a row per field law and all,
+    then the histogram of the clear-view fraction."""
+    with_camera = [r for r in records if "clear_view_fraction" in r.get("summary", {})]
+    if not with_camera:
+        return "<p>No scene carried a camera (envelope camera = false, or no look-at scene).</p>"
+    groups: dict[str, list[Record]] = {"all": with_camera}
+    for r in with_camera:
+        groups.setdefault(f"{r['params'].get('field', '')} field", []).append(r)
+    rows = []
+    for name, group in groups.items():
+        clear = _values(group, "clear_view_fraction")
+        clear_feasible = _values(group, "clear_view_fraction_feasible")
+        occlusion = _values(group, "longest_occlusion_s")
+        rows.append(
+            [
+                _esc(name),
+                len(group),
+                _fmt(float(np.median(clear)) if len(clear) else None),
+                _rate(int(np.sum(clear >= CLEAR_VIEW_GOAL)), len(clear)),
+                _rate(int(np.sum(clear_feasible >= CLEAR_VIEW_GOAL)), len(clear_feasible)),
+                _fmt(float(np.median(occlusion)) if len(occlusion) else None),
+                _fmt(float(np.max(occlusion)) if len(occlusion) else None),
+            ]
+        )
+    header = [
+        "scenes with a camera",
+        "n",
+        "median clear-view fraction",
+        f"clear &ge; {CLEAR_VIEW_GOAL:g} of the time",
+        "the same while the viewpoint was feasible",
+        "median longest occlusion [s]",
+        "longest occlusion [s]",
+    ]
+    return _table(header, rows) + _histogram(
+        with_camera, "clear_view_fraction", "clear-view fraction of the run", split="field"
+    )
+
+
 def _header(campaign: dict, records: list[dict]) -> str:
     env = campaign["envelope"]
     wall = sum(r.get("wall_s", 0.0) or 0.0 for r in records)
@@ -327,8 +370,18 @@ def _header(campaign: dict, records: list[dict]) -> str:
         ("obstacles per scene", f"{env['obstacles'][0]}-{env['obstacles'][1]}"),
         ("fastest obstacle", f"{env['max_speed_mps']:g} m/s"),
         ("escort", campaign.get("escort", "")),
+        ("code (escort.provenance)", _code_versions(records)),
     ]
     return _table(["", ""], [[_esc(k), _esc(v)] for k, v in facts], left=2)
+
+
+def _code_versions(records: list[dict]) -> str:
+    """The source digests of the records' code, with their counts when there are several."""
+    counts = Counter(str(r.get("code", "unknown")) for r in records)
+    if len(counts) <= 1:
+        return next(iter(counts), "")
+    mixed = ", ".join(f"{code} ({n} scenes)" for code, n in counts.most_common())
+    return f"MIXED: {mixed}"
 
 
 def write_page(store: CampaignStore, target: Path | None = None, runs: bool = True) -> Path:
@@ -377,6 +430,13 @@ def write_page(store: CampaignStore, target: Path | None = None, runs: bool = Tr
             "recovery time: longest stretch with |P e| > 5 cm [s]",
             split="field",
         ),
+        "<h2>Clear view</h2>",
+        '<p class="small">Scenes whose follower carries a camera (look-at and offset '
+        "objectives, envelope camera = true): the share of the run the exact line of sight "
+        "from the camera to the leader's tool was clear (docs/clear-view.md); a viewpoint is "
+        "feasible when its own sight line is clear. The line-of-sight term is "
+        f"{'on' if campaign['envelope'].get('clear_view') else 'off'} in this campaign.</p>",
+        _clear_view_section(ran),
         "<h2>Collisions by obstacle speed</h2>",
         f"<p>Highest fastest-obstacle speed with no collision: "
         f"{_esc(_highest_safe_speed(ran))}.</p>",

@@ -4,7 +4,7 @@ A row holds the scene's ``stem``, its ``status`` and failure ``categories``, eve
 its summary (escort's summary.json, nested keys joined by ``_``: ``control_step_us_p99``),
 the outcome's metrics (escort.campaign.outcome), the scene's parameters (escort.campaign
 generator: robots, distances, trajectory, objective, field, obstacles...), the worker's
-``host`` and ``wall_s``, and ``run_dir`` when its run directory was kept.
+``host``, ``code`` and ``wall_s``, and ``run_dir`` when its run directory was kept.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def flat_row(record: dict) -> dict:
     summary.pop("scenario", None)
     _flatten("", summary, row)
     _flatten("", record.get("metrics", {}), row)
-    for key in ("stop_reason", "host", "wall_s", "run_dir"):
+    for key in ("stop_reason", "host", "code", "wall_s", "run_dir"):
         if key in record:
             row[key] = record[key]
     if record.get("error"):

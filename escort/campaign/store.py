@@ -28,8 +28,17 @@ __all__ = ["CampaignStore"]
 CAMPAIGN_FILE = "campaign.json"
 
 #: Keys of campaign.json that say how a campaign is run, not which scenes it holds: a rerun
-#: may change them (the count may grow; the runs kept and the timeout do not change a run).
-EXECUTION_KEYS = ("n", "escort", "timeout_s", "keep_worst", "keep_per_class", "max_kept_runs")
+#: may change them (the count may grow; the runs kept and the timeout do not change a run;
+#: a new ``code`` digest is allowed but reported, escort.campaign.execute).
+EXECUTION_KEYS = (
+    "n",
+    "escort",
+    "code",
+    "timeout_s",
+    "keep_worst",
+    "keep_per_class",
+    "max_kept_runs",
+)
 
 
 def _read_json(path: Path, what: str, keys: tuple[str, ...] = ()) -> dict[str, Any]:

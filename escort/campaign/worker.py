@@ -231,8 +231,10 @@ def _wait(pid: int, fd: int, timeout_s: float) -> tuple[bytes, int | None, bool]
 
 
 def run_scene(task: SceneTask) -> dict[str, Any]:
-    """Run one scene (module docstring): the record, with ``stem``, ``params``, ``host``
-    and ``wall_s`` [s]."""
+    """Run one scene (module docstring): the record, with ``stem``, ``params``, ``host``,
+    ``code`` (escort.provenance.source_digest of the worker's escort) and ``wall_s`` [s]."""
+    from escort.provenance import source_digest
+
     start = time.perf_counter()
     read_fd, write_fd = os.pipe()
     pid = os.fork()
@@ -266,5 +268,6 @@ def run_scene(task: SceneTask) -> dict[str, Any]:
         "params": task.params,
         **record,
         "host": socket.gethostname(),
+        "code": source_digest(),
         "wall_s": time.perf_counter() - start,
     }

@@ -23,6 +23,7 @@ from escort.campaign.spec import resolve_campaign
 from escort.campaign.store import CampaignStore
 from escort.cli import main
 from escort.errors import RunDirError
+from escort.provenance import source_digest
 
 CAMPAIGN = """
 [campaign]
@@ -86,6 +87,14 @@ def test_a_serial_campaign_writes_scenes_results_tables_and_page(serial):
     assert all("rms_position_error_m" in r and "base_distance_m" in r for r in rows)
     page = (serial / "report.html").read_text()
     assert "collisions" in page
+    cameras = [r for r in records if r["params"]["camera"]]
+    assert cameras, "look-at and offset scenes carry a camera"
+    assert all(r["params"]["objective"] in ("look_at", "offset") for r in cameras)
+    for r in records:  # the camera's line of sight is measured exactly when there is one
+        has_view = "clear_view_fraction" in r.get("summary", {})
+        assert has_view == (r["params"]["camera"] and "summary" in r)
+    assert all("clear_view_fraction" in row for row in rows if row["camera"])
+    assert f"<td>{sum(1 for r in cameras if 'summary' in r)}</td>" in page.split("Clear view")[1]
     assert "data:image/png;base64," in page
     assert "http" not in page.replace("http-equiv", "")  # self-contained: nothing fetched
     kept = [r for r in records if r.get("run_dir")]
@@ -252,3 +261,26 @@ def test_a_damaged_campaign_directory_is_named_with_its_file(serial, tmp_path, c
     record.write_text('{"stem": "scene-0000"}')
     assert main(["campaign", "report", str(out)]) == 2
     assert f"{record}: the scene's record has no 'status'" in capsys.readouterr().err
+
+
+def test_records_name_their_code_and_a_resume_with_other_code_says_so(
+    serial, campaign_file, tmp_path
+):
+    """Each record carries the digest of the escort that ran it; a directory whose records
+    come from other code (a resume after an edit) gets a warning, and its page counts the
+    scenes of each version."""
+    here = source_digest()
+    assert {r["code"] for r in CampaignStore(serial).records()} == {here}
+    assert json.loads((serial / "campaign.json").read_text())["code"] == here
+    out = tmp_path / "mixed"
+    shutil.copytree(serial, out)
+    record = sorted(CampaignStore(out).results.glob("*.json"))[0]
+    record.write_text(json.dumps(json.loads(record.read_text()) | {"code": "0123456789ab"}))
+    terminal = Console(file=io.StringIO(), width=400)
+    done = run_campaign(resolve_campaign(str(campaign_file)), out, serial=True, console=terminal)
+    assert done.ran == 0  # kept, not rerun
+    said = terminal.file.getvalue()
+    assert f"1 finished scene(s) were run by other code than this escort ({here})" in said
+    page = (out / "report.html").read_text()
+    assert f"MIXED: {here} (11 scenes), 0123456789ab (1 scenes)" in page
+    assert f">{here}</td>" in (serial / "report.html").read_text()

@@ -103,6 +103,42 @@ def test_every_motion_kind_keeps_its_speed(kind):
 def test_an_envelope_rejects_bad_ranges():
     with pytest.raises(ValueError, match="base_distance_m"):
         Envelope(base_distance_m=[2.0, 1.0])
+    with pytest.raises(ValueError, match="clear_view: needs camera"):
+        Envelope(camera=False, clear_view=True)
+    with pytest.raises(ValueError, match="method = 'field' only"):
+        Envelope(method="cbf_qp", clear_view=True)
+
+
+def test_look_at_and_offset_scenes_carry_a_camera_and_mirror_scenes_none(scenes):
+    for scene in scenes:
+        data = tomllib.loads(scene.text)
+        looks = data["objective"]["kind"] in ("look_at", "offset")
+        assert ("camera" in data) == looks == scene.params["camera"]
+        assert "clear_view" not in data.get("camera", {})  # measuring only, by default
+
+
+def test_every_law_gets_the_same_scenes(scenes):
+    """The law draws nothing: a campaign of another law (or with the line-of-sight term) holds
+    the same scenes, but for the [avoidance] method lines and [camera.clear_view]."""
+    feasible = FAMILIES["feasible"].model_dump()
+    for change, lines in (
+        ({"method": "cbf_qp"}, {'method = "cbf_qp"'}),
+        ({"method": "velocity_damper"}, {'method = "cbf_qp"', 'constraint = "velocity_damper"'}),
+        ({"clear_view": True}, {"[camera.clear_view]", "enabled = true", ""}),
+    ):
+        env = Envelope(**(feasible | change))
+        for index, scene in enumerate(scenes):
+            other = generate_scene(env, "feasible", 5, index, 1.0)
+            ours = [x for x in scene.text.splitlines() if not x.startswith("#")]
+            theirs = [x for x in other.text.splitlines() if not x.startswith("#")]
+            if not scene.params["camera"] and "clear_view" in change:
+                assert theirs == ours
+                continue
+            added = list(theirs)
+            for line in ours:
+                added.remove(line)
+            assert set(added) == lines, change
+            assert other.params == scene.params | {"method": env.method}
 
 
 def test_the_command_in_a_scene_header_writes_the_same_file(scenes, tmp_path):
