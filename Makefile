@@ -45,11 +45,11 @@ bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/qp_bench.py
 	$(BIN)/python benchmarks/law_bench.py
 
-# The benchmark campaign of docs/safety.md: 1000 feasible scenes of 5 s, seed 1, on every
-# core (hours on two cores; rerun to resume). Its page: runs/campaign-feasible-1/report.html
+# The benchmark campaign of docs/safety.md: 1000 feasible scenes of 5 s, seed 3, on every
+# core (hours on two cores; rerun to resume). Its page: runs/campaign-feasible-3/report.html
 campaign: $(VENV)/.base-installed
-	nice -n 19 $(BIN)/escort campaign run feasible --n 1000 --seed 1 --duration 5 \
-		--out runs/campaign-feasible-1
+	nice -n 19 $(BIN)/escort campaign run feasible --n 1000 --seed 3 --duration 5 \
+		--out runs/campaign-feasible-3
 
 # The README's picture of the flagship report (needs Debian's chromium, as the browser test);
 # always redrawn from a fresh flagship run, so that it shows the report as the code draws it.

@@ -398,7 +398,12 @@ def _camera(env: Envelope, objective_kind: str) -> Table | None:
     """The [camera] table of a scene (envelope.camera), or None."""
     if not env.camera or objective_kind not in CAMERA_OBJECTIVES:
         return None
-    return {"clear_view": {"enabled": True}} if env.clear_view else {}
+    if not env.clear_view:
+        return {}
+    # aim re-points a look-at frame; an offset's orientation is the leader's tool's, kept
+    return {
+        "clear_view": {"enabled": True} | ({} if objective_kind == "look_at" else {"aim": False})
+    }
 
 
 def _robot_table(name: str, base_table: Table, branch: str, limits: np.ndarray | None) -> Table:

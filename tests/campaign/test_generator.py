@@ -117,7 +117,15 @@ def test_look_at_and_offset_scenes_carry_a_camera_and_mirror_scenes_none(scenes)
         assert "clear_view" not in data.get("camera", {})  # measuring only, by default
 
 
-def test_every_law_gets_the_same_scenes(scenes):
+def _builds(scene, directory):
+    directory.mkdir()
+    for name, text in scene.files.items():
+        (directory / name).write_text(text)
+    (directory / f"{scene.stem}.toml").write_text(scene.text)
+    Simulation(load_scenario(directory / f"{scene.stem}.toml"))  # build and pre-flight
+
+
+def test_every_law_gets_the_same_scenes(scenes, tmp_path):
     """The law draws nothing: a campaign of another law (or with the line-of-sight term) holds
     the same scenes, but for the [avoidance] method lines and [camera.clear_view]."""
     feasible = FAMILIES["feasible"].model_dump()
@@ -137,8 +145,11 @@ def test_every_law_gets_the_same_scenes(scenes):
             added = list(theirs)
             for line in ours:
                 added.remove(line)
+            if "clear_view" in change and scene.params["objective"] == "offset":
+                lines = lines | {"aim = false"}  # aim re-points look-at frames only
             assert set(added) == lines, change
             assert other.params == scene.params | {"method": env.method}
+            _builds(other, tmp_path / f"{index}-{env.method}-{env.clear_view}")
 
 
 def test_the_command_in_a_scene_header_writes_the_same_file(scenes, tmp_path):
@@ -201,3 +212,14 @@ def test_stress_structures_stand_clear_or_glide_in_and_never_start_in_contact(tm
     sim = Simulation(load_scenario(path))
     assert not sim.start.contacts
     assert not sim.start.outside_limits
+
+
+def test_the_line_of_sight_term_runs_in_offset_scenes_without_aim(tmp_path):
+    """aim re-points a look-at frame; an offset scene's term keeps its orientation."""
+    change = {"objectives": ["offset"], "clear_view": True}
+    scene = generate_scene(
+        Envelope(**(FAMILIES["feasible"].model_dump() | change)), "feasible", 5, 0, 1.0
+    )
+    data = tomllib.loads(scene.text)
+    assert data["camera"]["clear_view"] == {"enabled": True, "aim": False}
+    _builds(scene, tmp_path / "offset")
