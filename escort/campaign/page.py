@@ -90,14 +90,23 @@ def _lost_control(r: dict) -> bool:
     return "lost control" in r.get("categories", [])
 
 
+def _group_value(record: dict, key: str) -> str:
+    params = record.get("params", {})
+    if key != "law":
+        return str(params.get(key))
+    method = params.get("method", "field")  # campaigns before the envelope's method: fields
+    return f"field {params.get('field')}" if method == "field" else f"method {method}"
+
+
 def rate_rows(records: list[dict]) -> list[tuple[str, int, int, int, int, int]]:
     """(group, scenes, collisions, divergences, unflagged losses of control, failures) for
-    all scenes, per field and per follower and leader robot."""
+    all scenes, per avoidance law (the field kind for the thesis's fields, else the method)
+    and per follower and leader robot."""
     groups: list[tuple[str, list[dict]]] = [("all scenes", records)]
-    for key, label in (("field", "field"), ("follower", "follower"), ("leader", "leader")):
-        values = sorted({str(r.get("params", {}).get(key)) for r in records})
+    for key, label in (("law", ""), ("follower", "follower "), ("leader", "leader ")):
+        values = sorted({_group_value(r, key) for r in records})
         for v in values:
-            groups.append((f"{label} {v}", [r for r in records if str(r["params"].get(key)) == v]))
+            groups.append((f"{label}{v}", [r for r in records if _group_value(r, key) == v]))
     return [
         (
             name,
@@ -319,14 +328,14 @@ CLEAR_VIEW_GOAL = 0.99
 
 
 def _clear_view_section(records: list[Record]) -> str:
-    """The camera scenes' line of sight (docs/clear-view.md): a row per field law and all,
+    """The camera scenes' line of sight (docs/clear-view.md): a row for all and per law,
     then the histogram of the clear-view fraction."""
     with_camera = [r for r in records if "clear_view_fraction" in r.get("summary", {})]
     if not with_camera:
         return "<p>No scene carried a camera (envelope camera = false, or no look-at scene).</p>"
     groups: dict[str, list[Record]] = {"all": with_camera}
     for r in with_camera:
-        groups.setdefault(f"{r['params'].get('field', '')} field", []).append(r)
+        groups.setdefault(_group_value(r, "law"), []).append(r)
     rows = []
     for name, group in groups.items():
         clear = _values(group, "clear_view_fraction")
@@ -347,7 +356,7 @@ def _clear_view_section(records: list[Record]) -> str:
         "scenes with a camera",
         "n",
         "median clear-view fraction",
-        f"clear &ge; {CLEAR_VIEW_GOAL:g} of the time",
+        f"clear \u2265 {CLEAR_VIEW_GOAL:g} of the time",
         "the same while the viewpoint was feasible",
         "median longest occlusion [s]",
         "longest occlusion [s]",
