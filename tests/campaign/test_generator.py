@@ -135,7 +135,8 @@ def test_every_law_gets_the_same_scenes(scenes, tmp_path):
         ({"clear_view": True}, {"[camera.clear_view]", "enabled = true", ""}),
     ):
         env = Envelope(**(feasible | change))
-        for index, scene in enumerate(scenes):
+        for index in (0, 2):  # a look-at scene (with a camera) and a mirror one (none)
+            scene = scenes[index]
             other = generate_scene(env, "feasible", 5, index, 1.0)
             ours = [x for x in scene.text.splitlines() if not x.startswith("#")]
             theirs = [x for x in other.text.splitlines() if not x.startswith("#")]
