@@ -386,7 +386,7 @@ def _header(campaign: dict, records: list[dict]) -> str:
 
 def _code_versions(records: list[dict]) -> str:
     """The source digests of the records' code, with their counts when there are several."""
-    counts = Counter(str(r.get("code", "unknown")) for r in records)
+    counts = Counter(str(r.get("code", "not recorded")) for r in records)  # older records
     if len(counts) <= 1:
         return next(iter(counts), "")
     mixed = ", ".join(f"{code} ({n} scenes)" for code, n in counts.most_common())
