@@ -389,7 +389,9 @@ def _code_versions(records: list[dict]) -> str:
     counts = Counter(str(r.get("code", "not recorded")) for r in records)  # older records
     if len(counts) <= 1:
         return next(iter(counts), "")
-    mixed = ", ".join(f"{code} ({n} scenes)" for code, n in counts.most_common())
+    mixed = ", ".join(
+        f"{code} ({n} scene{'' if n == 1 else 's'})" for code, n in counts.most_common()
+    )
     return f"MIXED: {mixed}"
 
 

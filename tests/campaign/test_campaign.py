@@ -282,5 +282,5 @@ def test_records_name_their_code_and_a_resume_with_other_code_says_so(
     said = terminal.file.getvalue()
     assert f"1 finished scene(s) were run by other code than this escort ({here})" in said
     page = (out / "report.html").read_text()
-    assert f"MIXED: {here} (11 scenes), 0123456789ab (1 scenes)" in page
+    assert f"MIXED: {here} (11 scenes), 0123456789ab (1 scene)" in page
     assert f">{here}</td>" in (serial / "report.html").read_text()
