@@ -1,7 +1,7 @@
 # Two commands on a fresh machine with Python >= 3.10 and pip:
 #   make demo   create .venv, install escort, run the flagship scenario and write its report
 #   make test   create .venv with the test extras, run ruff check, ruff format --check, mypy,
-#               pytest
+#               pytest (on two workers, pytest-xdist)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -23,11 +23,13 @@ $(VENV)/.test-installed: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.base-installed
 	$(BIN)/escort run
 
+# pytest on two workers (the machines have two cores), each test file on one of them so its
+# module fixtures are built once: 280 s instead of 480 s of pytest here
 test: $(VENV)/.test-installed
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/pytest
+	$(BIN)/pytest -n 2 --dist loadfile
 
 # Every thesis scenario at full length; writes docs/reproduction.md from what it measures.
 reproduce: $(VENV)/.base-installed
