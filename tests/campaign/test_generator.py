@@ -41,13 +41,19 @@ def test_the_same_seed_and_index_give_the_same_bytes(scenes):
     assert len({s.text for s in scenes}) == 3  # and other indices other scenes
 
 
+def _builds(scene, directory) -> Simulation:
+    """escort's build of a generated scene written into ``directory`` (with its files);
+    raises as ``escort run`` would, pre-flight check included."""
+    directory.mkdir(exist_ok=True)
+    for name, text in scene.files.items():
+        (directory / name).write_text(text)
+    (directory / f"{scene.stem}.toml").write_text(scene.text)
+    return Simulation(load_scenario(directory / f"{scene.stem}.toml"))
+
+
 def test_escort_accepts_every_generated_scene(scenes, tmp_path):
     for scene in scenes:
-        for name, text in scene.files.items():
-            (tmp_path / name).write_text(text)
-        path = tmp_path / f"{scene.stem}.toml"
-        path.write_text(scene.text)
-        sim = Simulation(load_scenario(path))  # builds and passes the pre-flight check
+        sim = _builds(scene, tmp_path)  # builds and passes the pre-flight check
         assert not sim.start.contacts
         assert not sim.start.outside_limits
 
@@ -115,14 +121,6 @@ def test_look_at_and_offset_scenes_carry_a_camera_and_mirror_scenes_none(scenes)
         looks = data["objective"]["kind"] in ("look_at", "offset")
         assert ("camera" in data) == looks == scene.params["camera"]
         assert "clear_view" not in data.get("camera", {})  # measuring only, by default
-
-
-def _builds(scene, directory):
-    directory.mkdir()
-    for name, text in scene.files.items():
-        (directory / name).write_text(text)
-    (directory / f"{scene.stem}.toml").write_text(scene.text)
-    Simulation(load_scenario(directory / f"{scene.stem}.toml"))  # build and pre-flight
 
 
 def test_every_law_gets_the_same_scenes(scenes, tmp_path):
