@@ -56,7 +56,10 @@ class AvoidanceOutput(NamedTuple):
     ``normal`` (3,) the contact normal n (zero away from obstacles); ``force`` (P,) the
     magnitudes per contact [m/s^2]; ``joint_force`` (nq,) the repulsion in joint space, what
     the joint-space law adds (5.21): sum J_p^T F_p for the whole robot, J_v^T W_p for the
-    end effector.
+    end effector; ``contact_rows`` (K, nq) the pushing contacts' n_p^T J_p, whose product
+    with ddq is their points' normal acceleration, and ``contact_demand`` (K,) [m/s^2] the
+    acceleration each one's field gives its point alone, F_p mu_p (the follower law's
+    contact fit, :func:`escort.control.effort.fit_command`; None: no pushing contact).
     """
 
     extra_position: np.ndarray
@@ -68,6 +71,8 @@ class AvoidanceOutput(NamedTuple):
     normal: np.ndarray
     force: np.ndarray
     joint_force: np.ndarray
+    contact_rows: np.ndarray | None = None
+    contact_demand: np.ndarray | None = None
 
 
 class Avoidance:
@@ -130,8 +135,10 @@ class Avoidance:
         forces = F[:, None] * contacts.normal  # (P, 3)
         if Jp is not None:
             W, joint_force, P, n, key = self._whole_robot(kin, contacts, Jp, forces, pushing)
+            rows = np.einsum("pij,pi->pj", Jp[pushing], contacts.normal[pushing])
         else:
             W, joint_force, P, n, key = self._end_effector(kin, contacts, forces, pushing)
+            rows = contacts.normal[pushing] @ kin.J[:3]
         g = _ZERO3
         if self.use_gamma:
             P_dot, P_ddot = self.position_history.update(P, key)
@@ -151,6 +158,8 @@ class Avoidance:
             normal=n,
             force=F,
             joint_force=joint_force,
+            contact_rows=rows if len(rows) else None,
+            contact_demand=(F * mobility)[pushing] if len(rows) else None,
         )
 
     @staticmethod

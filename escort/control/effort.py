@@ -15,6 +15,30 @@ part as a whole: one joint at its rated speed would then stop every other joint'
 (a UR5 elbow at 3.15 rad/s coasted 80 mm into a ball so); the law's final clip bounds it
 joint by joint. Whatever still does not fit (gravity and Coriolis torques beyond the
 limits, a joint that must brake) is left to that clip and to the plant's torque clipping.
+
+**The contact fit** (:func:`fit_command`). Scaling and then clipping joint by joint keeps
+the command's direction only while no joint is clipped. Near an obstacle that is when it
+matters most: in the 60 collisions of the 1000-scene feasible campaign (docs/safety.md) the
+envelope clipped the command in most of the last 0.25 s before contact (a Panda escaping
+with three joints at their rated speed), and the clip left the nearest contact a median of
+about 0 of the normal acceleration its field asked for, sometimes a negative one. Where the
+scaled command needs the envelope's clip or its avoidance part is scaled (b < 1), the law
+takes instead the feasible joint acceleration nearest the command with its avoidance part
+whole, ddq* = a ddq_track + ddq_avoid, the pushing contacts served first:
+
+    minimize   rho |G ddq - a_c|^2 + |J (ddq - ddq*)|^2 + eps |ddq - ddq*|^2
+    subject to lo <= ddq <= hi,  -u_max <= M ddq + C dq + G <= u_max,
+
+with G the pushing contacts' rows n_p^T J_p (G ddq: their points' normal accelerations),
+a_c each contact's own demand F_p mu_p (the normal acceleration its field gives its point
+through the law's mapping when alone: :mod:`escort.control.repulsion`), J the task Jacobian
+(the tracking's share) and eps a small joint-space regularization (the null space of a
+redundant robot). Each contact asks for its own push, so one contact's huge field does not
+set another's target through the shared mapping (of 24 failed campaign scenes rerun both
+ways, targets G ddq* left 20 colliding, the own demands 14: docs/safety.md). A small dense
+QP, solved only in those steps (DAQP, as the barrier QP). When the envelope and the torque
+limits have no common point (a joint that must brake harder than its torques allow), the
+scaled-and-clipped command stays.
 """
 
 from __future__ import annotations
@@ -22,8 +46,22 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import qpsolvers
 
-__all__ = ["Effort", "largest_scale", "prioritized_torque"]
+__all__ = [
+    "CONTACT_WEIGHT",
+    "JOINT_WEIGHT",
+    "Effort",
+    "fit_command",
+    "largest_scale",
+    "prioritized_torque",
+]
+
+#: rho: weight of the pushing contacts' normal accelerations against the task's.
+CONTACT_WEIGHT = 1e3
+#: eps [m^2/rad^2]: weight of the joint-space distance, against J^T J of order 0.1-1.
+JOINT_WEIGHT = 1e-3
+_BIG = 1e30  # "no bound" for the solver (DAQP's infinity)
 
 
 class Effort(NamedTuple):
@@ -75,3 +113,43 @@ def prioritized_torque(
     if a == 0.0 and limits is not None:
         b = largest_scale(h, avoid, limits)
     return Effort(h + b * avoid + a * track, a, b)
+
+
+def fit_command(
+    M: np.ndarray,
+    h: np.ndarray,
+    target: np.ndarray,
+    limits: np.ndarray | None,
+    bounds: tuple[np.ndarray, np.ndarray],
+    contact_rows: np.ndarray,
+    contact_demand: np.ndarray,
+    J: np.ndarray,
+    *,
+    solver: str = "daqp",
+) -> np.ndarray | None:
+    """The contact fit (module docstring): the joint acceleration ddq (nq,) [rad/s^2] with
+    lo <= ddq <= hi (``bounds``) and |M ddq + h| <= ``limits`` [N m] (None or inf: none)
+    minimizing rho |G ddq - a_c|^2 + |J (ddq - ddq*)|^2 + eps |ddq - ddq*|^2, with G the
+    ``contact_rows`` (K, nq), a_c their ``contact_demand`` (K,) [m/s^2], J (rows, nq) and
+    ddq* the ``target``; None when the constraints have no common point or the solver
+    fails."""
+    lo, hi = (np.clip(b, -_BIG, _BIG) for b in bounds)
+    n = len(target)
+    P = CONTACT_WEIGHT * (contact_rows.T @ contact_rows) + J.T @ J
+    P.flat[:: n + 1] += JOINT_WEIGHT
+    q = -(CONTACT_WEIGHT * (contact_rows.T @ contact_demand) + J.T @ (J @ target))
+    q -= JOINT_WEIGHT * target
+    G = h_ub = None
+    if limits is not None:
+        rows = np.flatnonzero(np.isfinite(limits))
+        if len(rows):
+            Mt = M[rows]
+            G = np.vstack([Mt, -Mt])
+            h_ub = np.concatenate([limits[rows] - h[rows], limits[rows] + h[rows]])
+    try:
+        ddq = qpsolvers.solve_qp(P, q, G, h_ub, lb=lo, ub=hi, solver=solver)
+    except Exception:  # a failed fit keeps the scaled-and-clipped command, never a crash
+        return None
+    if ddq is None or not np.all(np.isfinite(ddq)):
+        return None
+    return np.asarray(ddq, dtype=float)

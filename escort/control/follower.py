@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from escort.control.avoidance import AvoidanceOutput
-from escort.control.effort import prioritized_torque
+from escort.control.effort import Effort, fit_command, prioritized_torque
 from escort.control.inverse import EXTRA, REGION, DampedFactor, DampedInverse
 from escort.control.limits import JointLimits
 from escort.control.orientation import orientation_command
@@ -139,7 +139,10 @@ class TaskSpaceController(FollowerController):
     ``limits`` the joint limits (:mod:`escort.control.limits`: the velocity envelope and
     the optional (6.97) field; None: none). ``torque_limits`` (nq,) [N m]: when the torques
     do not fit, the tracking part is scaled before the avoidance part
-    (:mod:`escort.control.effort`; None or inf: no limit).
+    (:mod:`escort.control.effort`; None or inf: no limit). ``contact_fit``: where that
+    scaled command needs the envelope's clip or scales the avoidance part, the feasible
+    command nearest it with the avoidance whole, the pushing contacts first
+    (:func:`~escort.control.effort.fit_command`).
     """
 
     def __init__(
@@ -159,6 +162,7 @@ class TaskSpaceController(FollowerController):
         limits: JointLimits | None = None,
         planar: bool = False,
         torque_limits: np.ndarray | None = None,
+        contact_fit: bool = True,
     ) -> None:
         self.kp = positive("kp", kp)
         self.kd = positive("kd", kd)
@@ -178,6 +182,7 @@ class TaskSpaceController(FollowerController):
         self.posture = None if posture is None else np.array(posture, dtype=float)
         self.limits = limits
         self.torque_limits = effective_limits(torque_limits)
+        self.contact_fit = contact_fit
 
     def command(
         self,
@@ -242,7 +247,42 @@ class TaskSpaceController(FollowerController):
             ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
             U = effort.tracking * U_track + effort.avoidance * U_avoid
             out = ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)
+            fitted = self._contact_fit(kin, avoidance, effort, ddq_track, ddq_avoid, bounds)
+            if fitted is not None:
+                return out._replace(tau=fitted[0], ddq=fitted[1], limited=True)
         return enforce_limits(self.limits, out, kin, bounds)
+
+    def _contact_fit(
+        self,
+        kin: Kinematics,
+        avoidance: AvoidanceOutput | None,
+        effort: Effort,
+        ddq_track: np.ndarray,
+        ddq_avoid: np.ndarray,
+        bounds: tuple[np.ndarray, np.ndarray] | None,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(tau, ddq) of the contact fit (:func:`~escort.control.effort.fit_command`) where
+        the scaled command scales its avoidance part or needs the envelope's clip and some
+        contact pushes; None where it is not needed, off, or has no solution."""
+        if not self.contact_fit or avoidance is None or bounds is None:
+            return None
+        rows, demand = avoidance.contact_rows, avoidance.contact_demand
+        if rows is None or demand is None:
+            return None
+        ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
+        inside = np.all((ddq >= bounds[0]) & (ddq <= bounds[1]))
+        if effort.avoidance == 1.0 and inside:
+            return None
+        M, h = kin.dynamics()
+        target = effort.tracking * ddq_track + ddq_avoid
+        J = kin.J[: self.rows]
+        fitted = fit_command(M, h, target, self.torque_limits, bounds, rows, demand, J)
+        if fitted is None:
+            return None
+        tau = M @ fitted + h
+        if self.torque_limits is not None:  # the solver's tolerance
+            tau = np.clip(tau, -self.torque_limits, self.torque_limits)
+        return tau, fitted
 
     def _posture_term(self, factor: DampedFactor, kin: Kinematics) -> np.ndarray | float:
         """(I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)), or 0 when both gains

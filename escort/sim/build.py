@@ -510,6 +510,7 @@ def build_controller(
                 limits=build_limits(scenario, follower),
                 planar=follower.planar,
                 torque_limits=torque_limits,
+                contact_fit=spec.contact_fit,
             )
         project = None
         if spec.projected_reference:

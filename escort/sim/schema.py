@@ -216,6 +216,11 @@ class TaskSpaceSpec(LimitsSpec):
     posture_kd: float = Field(
         default=POSTURE_KD, ge=0.0, description="1/s, the joint damping the task leaves free"
     )
+    contact_fit: bool = Field(
+        default=True,
+        description="a command that does not fit the limits keeps the pushing contacts' "
+        "accelerations first (escort.control.effort.fit_command)",
+    )
     gamma: bool = Field(default=False, description="the curvature feed-forward term (6.47)")
     gamma_acceleration: bool = Field(
         default=False, description="include the second-derivative term of gamma (6.4.1)"
