@@ -24,7 +24,7 @@ from escort import __version__
 from escort.campaign.envelope import FAMILIES, Envelope
 from escort.campaign.layout import Layout, Rejected, Table, draw_layout
 from escort.campaign.obstacles import Plan, base_capsules, draw_obstacles
-from escort.campaign.physics import escape_acceleration, torque_limits
+from escort.campaign.physics import escape_acceleration, escape_speed, torque_limits
 from escort.campaign.spec import MIN_DURATION
 from escort.campaign.toml_text import toml_document
 from escort.errors import EscortError, ScenarioError
@@ -283,6 +283,7 @@ def generate_scene(
                 obstacles, obstacle_params = draw_obstacles(rng, env, plan)
                 params = layout.params | obstacle_params
                 params["escape_acceleration_mps2"] = plan.escape_acceleration
+                params["escape_speed_mps"] = escape_speed(plan.follower, plan.q0)
                 params["plan_min_manipulability"] = float(
                     min(manipulability(plan.follower.jacobian(q)) for q in plan.q_plan)
                 )

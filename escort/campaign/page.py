@@ -224,6 +224,35 @@ def _highest_safe_speed(records: list[Record]) -> str:
     return f"{max(safe):.2f} m/s (every scene whose fastest obstacle was slower had no collision)"
 
 
+def _outrun_table(records: list[Record]) -> str:
+    """Collisions split by whether the fastest obstacle was slower than the follower tool's
+    escape speed (``escape_speed_mps``, :func:`escort.campaign.physics.escape_speed`), per
+    follower; records without it (older campaigns) are left out, and said so."""
+    known = [r for r in records if r["params"].get("escape_speed_mps") is not None]
+    if not known:
+        return "<p>Not recorded in these scenes (their generator predates escape_speed_mps).</p>"
+    rows = []
+    for follower in sorted({str(r["params"].get("follower")) for r in known}):
+        of = [r for r in known if str(r["params"].get("follower")) == follower]
+        cells: list[Any] = [_esc(follower)]
+        for slower in (True, False):
+            part = [
+                r
+                for r in of
+                if (
+                    r["params"].get("max_obstacle_speed_mps", 0.0)
+                    <= r["params"]["escape_speed_mps"]
+                )
+                == slower
+            ]
+            k = sum(_is_collision(r) for r in part)
+            cells.append(_rate(k, len(part)) if part else "-")
+        rows.append(cells)
+    note = f"<p class='small'>{len(records) - len(known)} scenes without the figure left out.</p>"
+    table = _table(["follower", "obstacles the tool can outrun", "faster obstacles"], rows)
+    return table + (note if len(known) < len(records) else "")
+
+
 def _counts(header: str, counts: Counter[str]) -> str:
     if not counts:
         return "<p>None.</p>"
@@ -452,6 +481,11 @@ def write_page(store: CampaignStore, target: Path | None = None, runs: bool = Tr
         f"<p>Highest fastest-obstacle speed with no collision: "
         f"{_esc(_highest_safe_speed(ran))}.</p>",
         _speed_figure(ran),
+        '<p class="small">Collisions (95 % Wilson) by whether the scene\'s fastest obstacle '
+        "is slower than the follower tool's escape speed at the start, the least speed its "
+        "rated joint speeds give it in every direction (escape_speed_mps): a faster obstacle "
+        "can be dodged but not always outrun.</p>",
+        _outrun_table(ran),
         "<h2>Worst scenes that did not fail</h2>",
         _table(
             [

@@ -284,3 +284,26 @@ def test_records_name_their_code_and_a_resume_with_other_code_says_so(
     page = (out / "report.html").read_text()
     assert f"MIXED: {here} (11 scenes), 0123456789ab (1 scene)" in page
     assert f">{here}</td>" in (serial / "report.html").read_text()
+
+
+def test_the_page_splits_collisions_by_whether_the_tool_can_outrun_the_obstacle():
+    from escort.campaign.page import _outrun_table
+
+    def record(follower, speed, escape, hit):
+        params = {"follower": follower, "max_obstacle_speed_mps": speed}
+        if escape is not None:
+            params["escape_speed_mps"] = escape
+        return {"params": params, "status": "ok", "categories": ["collision: x"] if hit else []}
+
+    records = [
+        record("panda", 1.4, 0.9, True),
+        record("panda", 1.4, 0.9, False),
+        record("panda", 0.5, 0.9, False),
+        record("kr16", 1.0, 2.0, False),
+        record("kr16", 1.0, None, True),
+    ]
+    html = _outrun_table(records)
+    panda = html[html.index("panda") :]
+    assert panda.index("0 (0.0 %") < panda.index("1 (50.0 %")  # slower: 0 of 1; faster: 1 of 2
+    assert "1 scenes without the figure left out" in html
+    assert "Not recorded" in _outrun_table([record("kr16", 1.0, None, False)])

@@ -222,3 +222,52 @@ def test_the_line_of_sight_term_runs_in_offset_scenes_without_aim(tmp_path):
     data = tomllib.loads(scene.text)
     assert data["camera"]["clear_view"] == {"enabled": True, "aim": False}
     _builds(scene, tmp_path / "offset")
+
+
+# ---- what the robots can do ---------------------------------------------------------------
+
+
+def _support_minimum(generators, center, n_dirs=20000, seed=0):
+    """An upper bound on a zonotope's inradius about zero by sampling: the least, over random
+    unit directions u, of its support sum_i |u^T g_i| less u^T center's magnitude (the
+    inradius is the least over all directions, so the sampled least is at least that)."""
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=(n_dirs, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return float((np.abs(u @ generators).sum(axis=1) - np.abs(u @ center)).min())
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_zonotope_inradius_is_the_least_support_over_directions(seed):
+    from escort.campaign.physics import zonotope_inradius
+
+    rng = np.random.default_rng(seed)
+    generators = rng.normal(size=(3, 6))
+    center = rng.normal(scale=0.2, size=3)
+    r = zonotope_inradius(generators, center)
+    sampled = _support_minimum(generators, center)
+    assert 0.0 < r <= sampled + 1e-12
+    assert r == pytest.approx(sampled, rel=0.02)  # 20000 directions come within 2 %
+
+
+def test_a_box_and_a_flat_zonotope():
+    from escort.campaign.physics import zonotope_inradius
+
+    assert zonotope_inradius(np.diag([1.0, 2.0, 3.0])) == pytest.approx(1.0)
+    assert zonotope_inradius(np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])) == 0.0
+    assert zonotope_inradius(np.eye(3), np.array([2.0, 0.0, 0.0])) == 0.0  # zero outside
+
+
+def test_the_escape_speed_is_reached_and_not_exceeded_in_its_worst_direction():
+    """The Panda's tool at a start configuration: no direction's best rated-speed motion is
+    slower than escape_speed, and some sampled direction's comes within 2 % of it."""
+    from escort.campaign.physics import escape_speed
+    from escort.robots import panda
+
+    robot = panda()
+    q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    v = escape_speed(robot, q)
+    generators = robot.jacobian(q)[:3] * robot.velocity_limit[None, :]
+    sampled = _support_minimum(generators, np.zeros(3))
+    assert 0.2 < v <= sampled + 1e-12
+    assert v == pytest.approx(sampled, rel=0.02)

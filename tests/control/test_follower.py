@@ -171,3 +171,48 @@ def test_gains_must_be_positive():
         TaskSpaceController(-1.0, 20, 100, 20)
     with pytest.raises(ControlError, match="damping"):
         TaskSpaceController(1.0, 20, 100, 20, damping=-1.0)
+
+
+def test_the_contact_fit_keeps_an_escape_the_joint_clip_loses():
+    """A Panda whose shoulder and elbow joints (2-4) turn at their rated speed, pushed at
+    the tool along n, the direction those joints move it: the envelope allows them no more
+    speed. Scaled and clipped joint by joint, the command accelerates the contact *into*
+    the obstacle; the contact fit moves the other joints and gives it its demand (the
+    tracking is met already, so nothing competes); both stay within the envelope and the
+    torque limits."""
+    from escort.control.avoidance import AvoidanceOutput
+    from escort.control.limits import JointEnvelope, JointLimits
+    from escort.robots import panda
+
+    robot = panda()
+    q = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.5])
+    dq = np.zeros(7)
+    dq[1:4] = robot.velocity_limit[1:4]
+    kin = robot.kinematics(q, dq)
+    e = np.zeros(7)
+    e[1:4] = 1.0
+    n = kin.J[:3] @ e
+    n /= np.linalg.norm(n)
+    demand = 30.0
+    push = AvoidanceOutput(
+        demand * n, None, np.concatenate([demand * n, np.zeros(3)]), np.zeros(3), np.zeros(3),
+        np.eye(3) - np.outer(n, n), n, np.array([demand]), kin.J[:3].T @ (demand * n),
+        contact_rows=(n @ kin.J[:3])[None, :], contact_demand=np.array([demand]),
+    )  # fmt: skip
+    ref = MovingFrame(kin.x, kin.R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    envelope = JointEnvelope(robot.lower, robot.upper, robot.velocity_limit)
+    limits = np.asarray(robot.effort_limit, float)
+    normal = {}
+    for fit in (False, True):
+        law = TaskSpaceController(
+            100.0, 20.0, 100.0, 20.0, limits=JointLimits(envelope, None),
+            torque_limits=limits, contact_fit=fit,
+        )  # fmt: skip
+        out = law.command(kin, ref, push)
+        lo, hi = envelope.bounds(q, dq)
+        assert np.all(out.ddq >= lo - 1e-6)
+        assert np.all(out.ddq <= hi + 1e-6)
+        assert np.all(np.abs(out.tau) <= limits + 1e-9)
+        normal[fit] = float(n @ (kin.J[:3] @ out.ddq))
+    assert normal[False] < 0.0
+    assert normal[True] == pytest.approx(demand, rel=0.01)

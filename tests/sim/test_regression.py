@@ -20,6 +20,8 @@ HORIZON_S = {
     "kr16-fast-sphere": 5.0,
     "kr16-ttc-lost-control": 2.5,
     "ur5-saturated-ttc": 1.5,
+    "panda-escape-at-rated-speed": 3.7,
+    "panda-elbow-torque-bound": 1.0,
 }
 FOLDER = SCENARIO_ROOT / "regression"
 
@@ -30,7 +32,7 @@ def test_every_regression_scene_has_a_horizon():
 
 #: Scenes that still fail, with why (docs/safety.md); strict, so a fix is noticed.
 STILL_FAILING = {
-    "kr16-fast-sphere": "the distance field is speed-blind: a 1.18 m/s sphere, torque-bound escape",
+    "panda-elbow-torque-bound": "a speed-blind field acting late; two contacts, torque-bound",
 }
 
 
