@@ -173,21 +173,16 @@ def test_gains_must_be_positive():
         TaskSpaceController(1.0, 20, 100, 20, damping=-1.0)
 
 
-def test_the_contact_fit_keeps_an_escape_the_joint_clip_loses():
-    """A Panda whose shoulder and elbow joints (2-4) turn at their rated speed, pushed at
-    the tool along n, the direction those joints move it: the envelope allows them no more
-    speed. Scaled and clipped joint by joint, the command accelerates the contact *into*
-    the obstacle; the contact fit moves the other joints and gives it its demand (the
-    tracking is met already, so nothing competes); both stay within the envelope and the
-    torque limits."""
+def _panda_pushed_at_the_tool(dq_shoulder_elbow):
+    """(robot, kinematics, avoidance terms, reference, normal n, demand): a Panda pushed at the
+    tool along n, the direction its joints 2-4 move it, turning at ``dq_shoulder_elbow``."""
     from escort.control.avoidance import AvoidanceOutput
-    from escort.control.limits import JointEnvelope, JointLimits
     from escort.robots import panda
 
     robot = panda()
     q = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.5])
     dq = np.zeros(7)
-    dq[1:4] = robot.velocity_limit[1:4]
+    dq[1:4] = dq_shoulder_elbow
     kin = robot.kinematics(q, dq)
     e = np.zeros(7)
     e[1:4] = 1.0
@@ -200,16 +195,46 @@ def test_the_contact_fit_keeps_an_escape_the_joint_clip_loses():
         contact_rows=(n @ kin.J[:3])[None, :], contact_demand=np.array([demand]),
     )  # fmt: skip
     ref = MovingFrame(kin.x, kin.R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    return robot, kin, push, ref, n, demand
+
+
+def _law(robot, fit):
+    from escort.control.limits import JointEnvelope, JointLimits
+
     envelope = JointEnvelope(robot.lower, robot.upper, robot.velocity_limit)
+    return TaskSpaceController(
+        100.0, 20.0, 100.0, 20.0, limits=JointLimits(envelope, None),
+        torque_limits=np.asarray(robot.effort_limit, float), contact_fit=fit,
+    )  # fmt: skip
+
+
+def test_the_contact_fit_changes_nothing_where_nothing_binds():
+    """At rest the same push fits the envelope and the torques: the law is the thesis's,
+    bit for bit, with the fit on or off."""
+    robot, kin, push, ref, _, _ = _panda_pushed_at_the_tool(0.0)
+    on, off = _law(robot, True).command(kin, ref, push), _law(robot, False).command(kin, ref, push)
+    assert not on.limited
+    np.testing.assert_array_equal(on.tau, off.tau)
+    np.testing.assert_array_equal(on.ddq, off.ddq)
+
+
+def test_the_contact_fit_keeps_an_escape_the_joint_clip_loses():
+    """A Panda whose shoulder and elbow joints (2-4) turn at their rated speed, pushed at
+    the tool along n, the direction those joints move it: the envelope allows them no more
+    speed. Scaled and clipped joint by joint, the command accelerates the contact *into*
+    the obstacle; the contact fit moves the other joints and gives it its field's demand,
+    before the tracking (which would damp the tool's speed); both stay within the envelope
+    and the torque limits."""
+    from escort.robots import panda
+
+    rated = panda().velocity_limit[1:4]
+    robot, kin, push, ref, n, demand = _panda_pushed_at_the_tool(rated)
+    law = _law(robot, True)
+    lo, hi = law.limits.bounds(kin.q, kin.dq)
     limits = np.asarray(robot.effort_limit, float)
     normal = {}
     for fit in (False, True):
-        law = TaskSpaceController(
-            100.0, 20.0, 100.0, 20.0, limits=JointLimits(envelope, None),
-            torque_limits=limits, contact_fit=fit,
-        )  # fmt: skip
-        out = law.command(kin, ref, push)
-        lo, hi = envelope.bounds(q, dq)
+        out = _law(robot, fit).command(kin, ref, push)
         assert np.all(out.ddq >= lo - 1e-6)
         assert np.all(out.ddq <= hi + 1e-6)
         assert np.all(np.abs(out.tau) <= limits + 1e-9)
