@@ -247,7 +247,7 @@ class TaskSpaceController(FollowerController):
             ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
             U = effort.tracking * U_track + effort.avoidance * U_avoid
             out = ControlOutput(effort.tau, ddq, U, error, effort.tracking, effort.avoidance)
-            fitted = self._contact_fit(kin, avoidance, effort, ddq_track, ddq_avoid, bounds)
+            fitted = self._contact_fit(kin, avoidance, effort, ddq, ddq_track, ddq_avoid, bounds)
             if fitted is not None:
                 return out._replace(tau=fitted[0], ddq=fitted[1], limited=True)
         return enforce_limits(self.limits, out, kin, bounds)
@@ -257,20 +257,21 @@ class TaskSpaceController(FollowerController):
         kin: Kinematics,
         avoidance: AvoidanceOutput | None,
         effort: Effort,
+        scaled: np.ndarray,
         ddq_track: np.ndarray,
         ddq_avoid: np.ndarray,
         bounds: tuple[np.ndarray, np.ndarray] | None,
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """(tau, ddq) of the contact fit (:func:`~escort.control.effort.fit_command`) where
-        the scaled command scales its avoidance part or needs the envelope's clip and some
-        contact pushes; None where it is not needed, off, or has no solution."""
+        the ``scaled`` command (a ddq_track + b ddq_avoid) scales its avoidance part or needs
+        the envelope's clip and some contact pushes; None where it is not needed, off, or
+        has no solution."""
         if not self.contact_fit or avoidance is None or bounds is None:
             return None
         rows, demand = avoidance.contact_rows, avoidance.contact_demand
         if rows is None or demand is None:
             return None
-        ddq = effort.tracking * ddq_track + effort.avoidance * ddq_avoid
-        inside = np.all((ddq >= bounds[0]) & (ddq <= bounds[1]))
+        inside = np.all((scaled >= bounds[0]) & (scaled <= bounds[1]))
         if effort.avoidance == 1.0 and inside:
             return None
         M, h = kin.dynamics()
