@@ -12,6 +12,7 @@ import tomllib
 from escort.campaign.envelope import FAMILIES, MOTION_KINDS, Envelope
 from escort.campaign.generator import generate_scene
 from escort.campaign.obstacles import _motion, _peak_speed, _shape
+from escort.campaign.physics import escape_speed
 from escort.geometry.tables import motion_from_table, shape_from_table
 from escort.sim.loop import Simulation
 from escort.sim.scenario import load_scenario
@@ -179,6 +180,10 @@ def test_stress_scenes_are_accepted_and_inside_their_envelope(tmp_path):
         drawn = tomllib.loads(scene.text)["obstacles"]
         assert len(drawn) >= env.obstacles[0]
         assert scene.params["max_obstacle_speed_mps"] <= env.max_speed_mps * (1 + 1e-9)
+        # the recorded escape speed is the follower tool's at the scene's own start
+        assert scene.params["escape_speed_mps"] == pytest.approx(
+            escape_speed(sim.follower, sim.q_f), rel=1e-9
+        )
 
 
 def test_a_scene_too_short_for_the_plan_is_refused():
