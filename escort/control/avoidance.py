@@ -126,7 +126,9 @@ class Avoidance:
         avoidance (nq,) [rad/s^2]; a field that uses the pairs' closing accelerations (the
         implicit time-to-collision field) calls it when there are contacts."""
         Jp = self._point_jacobians(kin, contacts) if self.whole_robot else None
-        mobility = self._mobility(kin, contacts, Jp)
+        # (P, nq) J_p^T n: each contact's normal row, for its mobility and the contact fit
+        normal_rows = None if Jp is None else np.einsum("pij,pi->pj", Jp, contacts.normal)
+        mobility = self._mobility(kin, normal_rows, len(contacts.distance))
         closing = None
         if self.field.uses_closing and nominal is not None and len(contacts.distance):
             closing = self._closing(kin, contacts, Jp, nominal())
@@ -135,7 +137,8 @@ class Avoidance:
         forces = F[:, None] * contacts.normal  # (P, 3)
         if Jp is not None:
             W, joint_force, P, n, key = self._whole_robot(kin, contacts, Jp, forces, pushing)
-            rows = np.einsum("pij,pi->pj", Jp[pushing], contacts.normal[pushing])
+            assert normal_rows is not None
+            rows = normal_rows[pushing]
         else:
             W, joint_force, P, n, key = self._end_effector(kin, contacts, forces, pushing)
             rows = contacts.normal[pushing] @ kin.J[:3]
@@ -177,16 +180,15 @@ class Avoidance:
             Jp[~on_capsule] = kin.J[:3]
         return Jp
 
-    def _mobility(self, kin: Kinematics, contacts: Contacts, Jp: np.ndarray | None) -> np.ndarray:
-        """(P,) each contact's mobility (module docstring of escort.control.repulsion): the
+    def _mobility(self, kin: Kinematics, normal_rows: np.ndarray | None, P: int) -> np.ndarray:
+        """(P,) the P contacts' mobilities (module docstring of escort.control.repulsion): the
         normal acceleration its point gets per unit of repulsion commanded there, through
-        (5.33) and the damped inverse: |(J J^T + mu I)^-1 J J_p^T n|^2; 1 for the tool point
-        of end-effector-only avoidance, whose repulsion is commanded directly."""
-        P = len(contacts.distance)
-        if Jp is None or P == 0:
+        (5.33) and the damped inverse: |(J J^T + mu I)^-1 J J_p^T n|^2, from the contacts'
+        ``normal_rows`` J_p^T n (P, nq); 1 for the tool point of end-effector-only
+        avoidance (``None``), whose repulsion is commanded directly."""
+        if normal_rows is None or P == 0:
             return np.ones(P)
-        g = np.einsum("pij,pi->pj", Jp, contacts.normal)  # (P, nq): J_p^T n
-        v = self.inverse.factor(kin).transpose_solve(g.T)  # (rows, P)
+        v = self.inverse.factor(kin).transpose_solve(normal_rows.T)  # (rows, P)
         return np.einsum("ip,ip->p", v, v)
 
     @staticmethod
