@@ -1,10 +1,12 @@
 """Collision barriers (escort.control.barriers) against pinocchio and finite differences.
 
-The barrier's second derivative is modelled as h'' ~= A ddq + b = n^T (a_c - a_o), leaving
-out n'^T (v_c - v_o) + n^T (omega_1 x s_1' - omega_2 x s_2') (the normal's rate and the
-witnesses' sliding). Along simulated trajectories of the flagship scene (balls, walls, the
-leader's links, self pairs) the finite-difference h'' equals the model plus exactly those
-terms, each measured on its own; for flat walls and for a capsule end point they vanish.
+The barrier's second derivative is modelled as h'' = A ddq + b: the material points'
+relative normal acceleration n^T (a_c - a_o) plus the witnesses' sliding (the normal's rate
+and the Coriolis acceleration of a witness sliding along a turning axis), exact where the
+other body is a sphere, a capsule, a leader capsule or a follower capsule. Along simulated
+trajectories of the flagship scene (balls, walls, the leader's links, self pairs) and at
+random fast states of a Panda next to turning spheres and capsules, the finite-difference
+h'' equals the model; at a turning face, the part the model leaves out is its closed form.
 """
 
 from __future__ import annotations
@@ -92,7 +94,7 @@ def flagship(duration: float) -> Simulation:
     return Simulation(load_scenario(FLAGSHIP, text=text).with_overrides(duration=duration))
 
 
-def barriers_of(sim: Simulation) -> CollisionBarriers:
+def barriers_of(sim: Simulation, witness_sliding: bool = True) -> CollisionBarriers:
     w = sim.world
     return CollisionBarriers(
         sim.follower,
@@ -101,6 +103,7 @@ def barriers_of(sim: Simulation) -> CollisionBarriers:
         obstacles=w.environment,
         n_columns=w.n_columns,
         leader=sim.leader.robot,
+        witness_sliding=witness_sliding,
     )
 
 
@@ -172,15 +175,17 @@ def positions(sim, contacts, j):
 
 def test_barrier_derivatives_along_a_simulated_trajectory():
     """At states of a simulated flagship run, for every barrier (balls, walls, leader links,
-    self pairs): h' is the derivative of h, and h'' is the model A ddq + b plus the neglected
-    normal-rate and sliding terms (module docstring), each by central differences of the
-    exact distances, normals and witnesses along the local motion."""
+    self pairs): h' is the derivative of h, and h'' is the model A ddq + b, witness sliding
+    included (module docstring), by central differences of the exact distances along the
+    local motion. The sliding part, measured on its own from finite differences of the
+    normals and witnesses, is large enough here for the comparison to see it."""
     sim = flagship(duration=3.0)
     barriers = barriers_of(sim)
+    material_only = barriers_of(sim, witness_sliding=False)
     seen = {KIND_OBSTACLE: 0, KIND_LEADER: 0, KIND_SELF: 0}
     walls = 0
     largest = 0.0
-    worst = {"h_dot": 0.0, "h_ddot": 0.0, "wall": 0.0}
+    worst = {"h_dot": 0.0, "h_ddot": 0.0, "sliding": 0.0, "wall": 0.0}
     for k in range(sim.n_steps):
         step = sim.step(k)
         contacts = step.sensed.contacts
@@ -188,6 +193,8 @@ def test_barrier_derivatives_along_a_simulated_trajectory():
             ddq = sim.follower_plant.acceleration(sim.q_f, sim.dq_f, step.tau)
             rows = barriers.rows(step.t, step.kin, contacts, step.leader)
             model = rows.A @ ddq + rows.b
+            plain = material_only.rows(step.t, step.kin, contacts, step.leader)
+            material = plain.A @ ddq + plain.b
             motion = LocalMotion(sim, step, ddq)
             around = [motion.contacts(s) for s in (-EPS, 0.0, EPS)]
             kin = step.kin
@@ -216,7 +223,8 @@ def test_barrier_derivatives_along_a_simulated_trajectory():
                     - n @ np.cross(w2, c2_dot - v2)
                 )
                 worst["h_dot"] = max(worst["h_dot"], abs(rows.h_dot[i] - h_dot_fd))
-                worst["h_ddot"] = max(worst["h_ddot"], abs(h_ddot_fd - model[i] - neglected))
+                worst["h_ddot"] = max(worst["h_ddot"], abs(h_ddot_fd - model[i]))
+                worst["sliding"] = max(worst["sliding"], abs(h_ddot_fd - material[i] - neglected))
                 seen[int(rows.kind[i])] += 1
                 largest = max(largest, abs(neglected))
                 column = key % (sim.world.n_columns + 1)
@@ -229,10 +237,10 @@ def test_barrier_derivatives_along_a_simulated_trajectory():
     # central differences with EPS = 1e-4 s: truncation O(EPS^2), rounding ~1e-16 / EPS^2
     assert worst["h_dot"] < 1e-7, worst
     assert worst["h_ddot"] < 1e-5, worst
+    assert worst["sliding"] < 1e-5, worst  # the two measurements of the sliding agree
     assert worst["wall"] < 1e-6, worst
-    # The effect of what the model leaves out: at rest a barrier with a1 a2 = 100 1/s^2 holds
-    # h >= -|neglected| / (a1 a2): here under 5 mm, inside the default d_safe of 20 mm.
-    assert largest < 0.5, largest
+    # what the sliding adds here, against which the 1e-5 above is measured
+    assert largest > 1e-2, largest
 
 
 def test_the_neglected_part_against_a_rotating_face_is_its_closed_form(rng):
@@ -282,3 +290,97 @@ def test_the_neglected_part_against_a_rotating_face_is_its_closed_form(rng):
         assert contacts.distance[0] > 0.05
         checked += 1
     assert checked >= 5
+
+
+def test_a_turning_capsule_at_spheres_and_capsules_is_modelled_exactly(rng):
+    """A Panda at up to 3 rad/s per joint (its wrist capsules turn fast, their witnesses slide
+    along them) next to a static sphere, a spinning and moving sphere and a turning capsule
+    obstacle: h'' = A ddq + b by central differences of coal's distances along the local
+    motion, for every barrier (self pairs too). The sliding terms, of either sign, are what
+    the material points' model alone misses: here by more than 0.1 m/s^2 downwards at some
+    pairs, the direction in which a barrier would let the follower in."""
+    robot = panda()
+    lo, hi = np.maximum(robot.lower, -2.5), np.minimum(robot.upper, 2.5)
+    checked, kinks, below = 0, 0, 0.0
+    for _ in range(40):
+        q = rng.uniform(lo, hi)
+        dq, ddq = rng.uniform(-3, 3, robot.nq), rng.uniform(-5, 5, robot.nq)
+        caps = robot.capsules(q)
+        near = [int(k) for k in rng.choice(robot.n_capsules, 3, replace=False)]
+        radii = robot.capsule_radii
+
+        def beside(k, clearance, caps=caps, radii=radii):
+            """A point at ``clearance`` [m] from the middle of capsule k's axis, across it."""
+            mid, axis = caps[k].mean(axis=0), caps[k][1] - caps[k][0]
+            side = np.cross(axis, rng.normal(size=3))
+            return mid + (radii[k] + clearance) * side / np.linalg.norm(side)
+
+        def linear(position, spin):
+            velocity = rng.uniform(-0.5, 0.5, 3).tolist()
+            table = {"kind": "linear", "position": list(position), "velocity": velocity}
+            return motion_from_table({**table, "angular_velocity": list(spin)})
+
+        obstacles = [
+            Obstacle(
+                shape_from_table({"kind": "sphere", "radius": 0.05}),
+                motion_from_table({"position": beside(near[0], 0.12).tolist()}),
+            ),
+            Obstacle(
+                shape_from_table({"kind": "sphere", "radius": 0.04, "center": [0.01, 0, 0]}),
+                linear(beside(near[1], 0.1), rng.uniform(-4, 4, 3)),
+            ),
+            Obstacle(
+                shape_from_table(
+                    {"kind": "capsule", "p0": [0, 0, -0.15], "p1": [0, 0, 0.15], "radius": 0.03}
+                ),
+                linear(beside(near[2], 0.1), rng.uniform(-3, 3, 3)),
+            ),
+        ]
+        world = World(
+            FollowerBodies(robot, whole_robot=True), obstacles, sensing_range=0.3, backend="exact"
+        )
+        n_columns = world.n_columns
+        barriers, material = (
+            CollisionBarriers(
+                robot,
+                world.bodies.radii,
+                whole_robot=True,
+                obstacles=obstacles,
+                n_columns=n_columns,
+                witness_sliding=sliding,
+            )
+            for sliding in (True, False)
+        )
+        kin = robot.kinematics(q, dq)
+        contacts = world.sense(0.0, kin, None).contacts
+        if not len(contacts.distance):
+            continue
+        rows = barriers.rows(0.0, kin, contacts)
+        model = rows.A @ ddq + rows.b
+        plain = material.rows(0.0, kin, contacts)
+        steps = (-2 * EPS, -EPS, EPS, 2 * EPS)
+        around = [
+            world.sense(
+                s, robot.kinematics(q + s * dq + 0.5 * s * s * ddq, dq + s * ddq), None
+            ).contacts
+            for s in steps
+        ]
+        for j, key in enumerate(contacts.key.tolist()):
+            if key >= SELF_KEY + SELF_OTHER_SIDE or contacts.distance[j] <= 0.0:
+                continue
+            at = [np.flatnonzero(c.key == key) for c in around]
+            if any(len(i) != 1 for i in at):
+                continue  # the pair left the range within 2 EPS
+            d = {s: c.distance[a[0]] for s, c, a in zip(steps, around, at, strict=True)}
+            d[0.0] = contacts.distance[j]
+            h_ddot = [(d[h] - 2 * d[0.0] + d[-h]) / h**2 for h in (EPS, 2 * EPS)]
+            if abs(h_ddot[0] - h_ddot[1]) > 1e-3:
+                kinks += 1  # a witness changes feature within 2 EPS: d is not smooth there
+                continue
+            i = rows.of_contact[j]
+            assert h_ddot[0] == pytest.approx(model[i], abs=1e-4), (key, h_ddot, model[i])
+            below = min(below, model[i] - (plain.A @ ddq + plain.b)[i])
+            checked += 1
+    assert checked >= 40
+    assert kinks <= checked // 10
+    assert below < -0.1
