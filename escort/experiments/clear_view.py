@@ -191,10 +191,19 @@ class Oracle(NamedTuple):
     needed: np.ndarray
 
     def clear_where_possible(self, result: Result) -> float:
-        """The fraction of the samples with a clear viewpoint at which ``result``'s line of
-        sight was clear (its log at this oracle's rows)."""
-        clear = result.log["line_of_sight_clear"][self.rows].all(axis=1)
-        return float(clear[self.exists].mean()) if self.exists.any() else float("nan")
+        """The fraction of the time with a clear viewpoint during which ``result``'s line
+        of sight was clear: its log's every row (the control rate, where the log keeps
+        every step), each sample's answer held until the next sample. Sampling the line of
+        sight at the search's rate instead would miscount an occlusion by up to a sample on
+        either side (0.1 s at 10 Hz, 0.6 % of a 16 s run)."""
+        clear = result.log["line_of_sight_clear"].all(axis=1)
+        held = self.held(len(clear))
+        return float(clear[held].mean()) if held.any() else float("nan")
+
+    def held(self, n_rows: int) -> np.ndarray:
+        """(n_rows,) bool: :attr:`exists` of the latest sample at or before each log row."""
+        latest = np.searchsorted(self.rows, np.arange(n_rows), side="right") - 1
+        return self.exists[latest]
 
     @property
     def rms_needed(self) -> float:

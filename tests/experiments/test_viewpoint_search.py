@@ -5,10 +5,12 @@ when that is clear; none behind a screen that hides every viewpoint."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from escort.experiments.clear_view import ViewpointSearch, oracle
+from escort.experiments.clear_view import Oracle, ViewpointSearch, oracle
 from escort.sim.build import build
 from escort.sim.runner import run
 from escort.sim.scenario import load_scenario
@@ -64,6 +66,26 @@ def test_the_oracle_over_a_run(crossing):
     assert found.needed.max() > 0.05  # the ball blocks the nominal view at 2.2 s
     assert found.clear_where_possible(result) < 1.0  # and the baseline's view
     assert found.rms_needed > 0.0
+
+
+def test_clear_where_possible_counts_every_logged_step():
+    """Samples every 10 rows: the second finds no viewpoint, so rows 10-19 do not count. An
+    occlusion of rows 3-5, between two clear samples, counts at every row it lasts (the
+    samples alone would see a clear view throughout); one at row 12, where no viewpoint
+    exists, does not count."""
+    found = Oracle(
+        times=np.array([0.0, 0.01, 0.02]),
+        rows=np.array([0, 10, 20]),
+        exists=np.array([True, False, True]),
+        needed=np.zeros(3),
+    )
+    clear = np.ones((30, 1), dtype=bool)
+    clear[3:6] = False
+    clear[12] = False
+    result = SimpleNamespace(log={"line_of_sight_clear": clear})
+    np.testing.assert_array_equal(found.held(30), np.repeat([True, False, True], 10))
+    assert found.clear_where_possible(result) == pytest.approx(17 / 20)
+    assert np.isnan(found._replace(exists=np.zeros(3, bool)).clear_where_possible(result))
 
 
 def test_no_viewpoint_behind_the_screen():
