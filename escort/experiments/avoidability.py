@@ -1,0 +1,343 @@
+"""Was a collision avoidable? An escape oracle for runs that touched (issue 12).
+
+A campaign counts every collision against the controller, but a follower at its rated joint
+speeds and torque limits cannot outrun everything: an obstacle faster than its link, seen
+only when it enters the sensing range, may leave no escape at all. This experiment asks, for
+a run that touched, whether *any* admissible motion of the follower would have avoided the
+contact, knowing the obstacles' and the leader's whole future (which no controller does):
+
+1. the run is replayed up to its first contact (the exact judge's clearance < 0), keeping
+   the follower's state and the leader's capsules at every step; the start of the escape is
+   the step at which the pair that touched last entered the sensing range (the first moment
+   a controller with that sensing could react to it), or ``lead`` seconds before contact;
+2. from the follower's state there, an *escape* is searched: joint accelerations, piecewise
+   linear over ``knot_s`` knots, that maximize the smallest exact clearance s to every
+   obstacle and leader capsule over the horizon (to ``after`` seconds past the contact),
+   subject at every ``dt`` of the horizon to the torque limits |M ddq + C dq + G| <= tau_max
+   (the plant's), the rated joint speeds |dq| <= v_max and the joint limits; tracking is
+   ignored. SciPy's SLSQP on the epigraph form (maximize s subject to clearance_k >= s),
+   with finite-difference Jacobians over one rollout per perturbed knot, from several
+   starts (the run's own accelerations, braking, coasting);
+3. the best escape is replayed at the control rate (1 ms), and its clearance (self pairs
+   included) and limit use are measured there.
+
+Verdict: **avoidable** when the replay stays clear (> 0) within the limits (torques and
+speeds within 0.1 % of theirs); otherwise **no escape found**. The second is evidence, not
+proof: SLSQP is a local method. The first is a proof by example (the replay is the
+follower's exact kinematics against the exact judge), and says the controller, not the
+physics, lost the scene.
+
+    python -m escort.experiments.avoidability SCENE.toml ... [--lead S] [--after S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize
+
+from escort.sensing.judge import place_capsule
+from escort.sim.loop import Simulation
+from escort.sim.scenario import load_scenario
+
+__all__ = ["Escape", "EscapeProblem", "Trace", "escape_verdict", "trace_to_contact"]
+
+#: A limit counts as respected on the replay within this fraction of it.
+LIMIT_TOLERANCE = 1e-3
+
+
+@dataclass
+class Trace:
+    """A run up to its first contact: the follower's states ``q``, ``dq`` (S, nq) at every
+    step, the leader's capsules (S, Kl, 2, 3) (None without a leader), the contact step
+    ``k_hit`` (None: the run never touched), the pair (follower body row, judge column) that
+    touched and ``k_entry``, the step at which it last entered the sensing range."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    leader_capsules: np.ndarray | None
+    k_hit: int | None
+    pair: tuple[int, int] | None
+    k_entry: int | None
+    min_clearance: float
+
+
+def trace_to_contact(sim: Simulation) -> Trace:
+    """Run ``sim`` to its first contact (or its end), keeping what an escape needs."""
+    world = sim.world
+    if world is None:
+        raise ValueError("the scenario has no obstacles: nothing to escape")
+    stride = world.n_columns + 1
+    qs, dqs, leader = [], [], []
+    within: dict[int, int] = {}  # pair key -> the step it (last) entered the sensing range
+    k_hit = pair = k_entry = None
+    lowest = math.inf
+    for k in range(sim.n_steps):
+        step = sim.step(k)
+        qs.append(sim.q_f.copy())
+        dqs.append(sim.dq_f.copy())
+        if step.leader is not None:
+            leader.append(step.leader.kin.capsules.copy())
+        keys = set(step.sensed.contacts.key.tolist()) if step.sensed is not None else set()
+        within = {key: within.get(key, k) for key in keys}
+        clear = sim.judge(step)
+        assert clear is not None
+        lowest = min(lowest, float(np.nanmin(clear)))
+        if lowest < 0.0:
+            row, col = np.unravel_index(int(np.nanargmin(clear)), clear.shape)
+            k_hit, pair = k, (int(row), int(col))
+            k_entry = within.get(int(row) * stride + int(col))
+            break
+        sim.advance(step)
+    return Trace(
+        np.array(qs),
+        np.array(dqs),
+        np.array(leader) if leader else None,
+        k_hit,
+        pair,
+        k_entry,
+        lowest,
+    )
+
+
+@dataclass
+class Escape:
+    """The oracle's answer for one run (module docstring). Clearances [m]; ``torque_use``
+    and ``speed_use`` the largest |tau| / tau_max and |dq| / v_max on the replay."""
+
+    scene: str
+    touched: bool
+    t_hit: float | None = None
+    t_start: float | None = None
+    run_min_clearance: float | None = None
+    escape_clearance: float | None = None
+    replay_clearance: float | None = None
+    replay_self_clearance: float | None = None
+    torque_use: float | None = None
+    speed_use: float | None = None
+    verdict: str = "did not touch"
+
+
+class EscapeProblem:
+    """The escape from step ``k0`` of ``trace`` over ``horizon`` [s] (module docstring):
+    ``knots`` piecewise-linear acceleration knots, constraints every ``dt`` [s]."""
+
+    def __init__(
+        self, sim: Simulation, trace: Trace, k0: int, horizon: float, knots: int, dt: float
+    ) -> None:
+        self.sim = sim
+        self.robot = sim.follower
+        self.model, self.data = self.robot.model, self.robot.model.createData()
+        self.trace, self.k0 = trace, k0
+        self.t0 = k0 * sim.dt
+        self.horizon, self.dt = float(horizon), float(dt)
+        self.nq = self.robot.nq
+        self.knot_times = np.linspace(0.0, self.horizon, knots)
+        plant = sim.follower_plant
+        self.tau_max = plant.torque_limits
+        self.friction = plant.friction
+        self.v_max = self.robot.velocity_limit
+        self.lower, self.upper = self.robot.lower, self.robot.upper
+        assert sim.avoidance is not None
+        self.judge = sim.avoidance.judge
+        self._cache: tuple[bytes, tuple[np.ndarray, ...]] | None = None
+
+    def accelerations(self, x: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """(T, nq) joint accelerations [rad/s^2] at ``times`` [s] from the start."""
+        knots = x.reshape(len(self.knot_times), self.nq)
+        return np.stack([np.interp(times, self.knot_times, knots[:, j]) for j in range(self.nq)], 1)
+
+    def rollout(self, x: np.ndarray, dt: float | None = None) -> tuple[np.ndarray, ...]:
+        """(clearance, torque use, speed use, limit margin) (T,) along the motion of knot
+        values ``x``, integrated (semi-implicit Euler) at ``dt`` (default: the problem's)."""
+        dt = self.dt if dt is None else dt
+        if dt == self.dt and self._cache is not None and self._cache[0] == x.tobytes():
+            return self._cache[1]
+        steps = round(self.horizon / dt)
+        times = dt * np.arange(steps)
+        ddq = self.accelerations(x, times)
+        q, dq = self.trace.q[self.k0].copy(), self.trace.dq[self.k0].copy()
+        clear, torque, speed, margin = (np.empty(steps) for _ in range(4))
+        leader = self.trace.leader_capsules
+        tool = self.judge.tool_row
+        for i in range(steps):
+            tau = pin.rnea(self.model, self.data, q, dq, ddq[i])
+            if self.friction is not None:
+                tau = tau + self.friction * dq
+            torque[i] = float(np.max(np.abs(tau) / self.tau_max))
+            dq = dq + dt * ddq[i]
+            q = q + dt * dq
+            speed[i] = float(np.max(np.abs(dq) / self.v_max))
+            margin[i] = float(np.min(np.minimum(q - self.lower, self.upper - q)))
+            t = self.t0 + times[i] + dt
+            k = min(self.k0 + round((times[i] + dt) / self.sim.dt), self.sim.n_steps - 1)
+            caps = None if leader is None else leader[min(k, len(leader) - 1)]
+            point = self.robot.fk(q)[:3, 3] if tool else None
+            clear[i] = float(np.nanmin(self.judge(t, self.robot.capsules(q), caps, point)))
+        out = (clear, torque, speed, margin)
+        if dt == self.dt:
+            self._cache = (x.tobytes(), out)
+        return out
+
+    def constraints(self, z: np.ndarray) -> np.ndarray:
+        """Every inequality (>= 0) of the epigraph form at ``z`` = [x, s]."""
+        clear, torque, speed, margin = self.rollout(z[:-1])
+        return np.concatenate([clear - z[-1], 1.0 - torque, 1.0 - speed, margin])
+
+    def constraint_jacobian(self, z: np.ndarray, step: float = 1e-2) -> np.ndarray:
+        """Forward differences of :meth:`constraints` (one rollout per knot value)."""
+        base = self.constraints(z)
+        J = np.empty((len(base), len(z)))
+        for i in range(len(z) - 1):
+            dz = z.copy()
+            dz[i] += step
+            J[:, i] = (self.constraints(dz) - base) / step
+        J[:, -1] = 0.0
+        J[: self._n_clear, -1] = -1.0
+        return J
+
+    @property
+    def _n_clear(self) -> int:
+        return round(self.horizon / self.dt)
+
+    def starts(self) -> list[np.ndarray]:
+        """Initial knot values: the run's own accelerations (as far as the trace goes),
+        braking to rest over the horizon, and coasting."""
+        dq = self.trace.dq
+        sim_dt = self.sim.dt
+        own = []
+        for t in self.knot_times:
+            k = min(self.k0 + round(t / sim_dt), len(dq) - 2)
+            own.append((dq[k + 1] - dq[k]) / sim_dt)
+        brake = np.tile(-dq[self.k0] / max(self.horizon, 1e-9), (len(self.knot_times), 1))
+        coast = np.zeros((len(self.knot_times), self.nq))
+        return [np.array(own).ravel(), brake.ravel(), coast.ravel()]
+
+    def solve(self, iterations: int = 60) -> tuple[np.ndarray, float]:
+        """(best knot values, their rollout clearance) over the starts."""
+        best_x, best_s = None, -math.inf
+        for x0 in self.starts():
+            clear0 = self.rollout(x0)[0]
+            z0 = np.append(x0, float(clear0.min()))
+            result = minimize(
+                lambda z: -z[-1],
+                z0,
+                jac=lambda z: np.append(np.zeros(len(z) - 1), -1.0),
+                constraints=[
+                    {"type": "ineq", "fun": self.constraints, "jac": self.constraint_jacobian}
+                ],
+                method="SLSQP",
+                options={"maxiter": iterations, "ftol": 1e-6},
+            )
+            x = result.x[:-1]
+            clear, torque, speed, margin = self.rollout(x)
+            admissible = torque.max() <= 1 + LIMIT_TOLERANCE and speed.max() <= 1 + LIMIT_TOLERANCE
+            s = float(clear.min()) if admissible and margin.min() >= 0 else -math.inf
+            if best_x is None or s > best_s:
+                best_x, best_s = x, s
+        assert best_x is not None
+        return best_x, best_s
+
+    def self_clearance(self, x: np.ndarray, dt: float) -> float:
+        """The smallest distance [m] between the follower's self-collision pairs along the
+        motion of ``x`` at ``dt`` (coal)."""
+        pairs = self.robot.self_collision_pairs
+        if not pairs:
+            return math.inf
+        steps = round(self.horizon / dt)
+        ddq = self.accelerations(x, dt * np.arange(steps))
+        q, dq = self.trace.q[self.k0].copy(), self.trace.dq[self.k0].copy()
+        radii = self.robot.capsule_radii
+        caps0 = self.robot.capsules(q)
+        shapes = [
+            coal.Capsule(float(r), float(np.linalg.norm(c[1] - c[0])))
+            for c, r in zip(caps0, radii, strict=True)
+        ]
+        tfs = [coal.Transform3s() for _ in shapes]
+        request, result = coal.DistanceRequest(), coal.DistanceResult()
+        request.enable_signed_distance = True
+        lowest = math.inf
+        for i in range(steps):
+            dq = dq + dt * ddq[i]
+            q = q + dt * dq
+            for tf, (a, b) in zip(tfs, self.robot.capsules(q).tolist(), strict=True):
+                place_capsule(tf, a, b)
+            for a, b in pairs:
+                result.clear()
+                d = coal.distance(shapes[a], tfs[a], shapes[b], tfs[b], request, result)
+                lowest = min(lowest, float(d))
+        return lowest
+
+
+def escape_verdict(
+    path: str,
+    *,
+    lead: float | None = None,
+    after: float = 0.3,
+    knot_s: float = 0.05,
+    dt: float = 0.005,
+    iterations: int = 60,
+) -> Escape:
+    """The oracle for the scenario file ``path`` (module docstring): the escape starts when
+    the touching pair entered the sensing range, or ``lead`` [s] before the contact."""
+    sim = Simulation(load_scenario(path))
+    trace = trace_to_contact(sim)
+    if trace.k_hit is None:
+        return Escape(path, touched=False, run_min_clearance=trace.min_clearance)
+    if lead is not None or trace.k_entry is None:
+        k0 = max(0, trace.k_hit - round((0.5 if lead is None else lead) / sim.dt))
+    else:
+        k0 = trace.k_entry
+    fresh = Simulation(load_scenario(path))  # its own judge state and workspaces
+    horizon = min((trace.k_hit - k0) * sim.dt + after, (sim.n_steps - 1 - k0) * sim.dt)
+    knots = max(2, round(horizon / knot_s) + 1)
+    problem = EscapeProblem(fresh, trace, k0, horizon, knots, dt)
+    x, s = problem.solve(iterations)
+    clear, torque, speed, margin = problem.rollout(x, dt=sim.dt)
+    self_clear = problem.self_clearance(x, sim.dt)
+    admissible = (
+        torque.max() <= 1 + LIMIT_TOLERANCE
+        and speed.max() <= 1 + LIMIT_TOLERANCE
+        and margin.min() >= 0.0
+    )
+    replay = float(clear.min())
+    avoidable = admissible and replay > 0.0 and self_clear > 0.0
+    return Escape(
+        path,
+        touched=True,
+        t_hit=trace.k_hit * sim.dt,
+        t_start=k0 * sim.dt,
+        run_min_clearance=trace.min_clearance,
+        escape_clearance=s,
+        replay_clearance=replay,
+        replay_self_clearance=self_clear,
+        torque_use=float(torque.max()),
+        speed_use=float(speed.max()),
+        verdict="avoidable" if avoidable else "no escape found",
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenes", nargs="+", help="scenario files of runs that touched")
+    parser.add_argument("--lead", type=float, default=None, help="start this long before")
+    parser.add_argument("--after", type=float, default=0.3, help="horizon past the contact [s]")
+    parser.add_argument("--iterations", type=int, default=60, help="SLSQP iterations per start")
+    args = parser.parse_args(argv)
+    for scene in args.scenes:
+        answer = escape_verdict(
+            scene, lead=args.lead, after=args.after, iterations=args.iterations
+        )
+        print(json.dumps(asdict(answer)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
