@@ -16,10 +16,11 @@ contact, knowing the obstacles' and the leader's whole future (which no controll
    subject at every ``dt`` of the horizon to the torque limits |M ddq + C dq + G| <= tau_max
    (the plant's), the rated joint speeds |dq| <= v_max and the joint limits; tracking is
    ignored. SciPy's SLSQP on the epigraph form (maximize s subject to clearance_k >= s),
-   with finite-difference Jacobians over one rollout per perturbed knot, from several
-   starts (the run's own accelerations, braking, coasting);
-3. the best escape is replayed at the control rate (1 ms), and its clearance (self pairs
-   included) and limit use are measured there.
+   with finite-difference Jacobians over one rollout per perturbed knot, from two starts
+   (the run's own accelerations, and braking to rest);
+3. the best escape is replayed at the control rate (1 ms), and its clearance and limit use
+   are measured there. The clearance is the judge's (obstacles, leader capsules) and the
+   follower's self pairs' (coal), in the search and on the replay.
 
 Verdict: **avoidable** when the replay stays clear (> 0) within the limits (torques and
 speeds within 0.1 % of theirs); otherwise **no escape found**. The second is evidence, not
@@ -45,20 +46,23 @@ from scipy.optimize import minimize
 
 from escort.sensing.judge import place_capsule
 from escort.sim.loop import Simulation
-from escort.sim.scenario import load_scenario
+from escort.sim.scenario import Scenario, load_scenario
 
-__all__ = ["Escape", "EscapeProblem", "Trace", "escape_verdict", "trace_to_contact"]
+__all__ = ["Escape", "EscapeProblem", "Trace", "escape_of", "escape_verdict", "trace_to_contact"]
 
-#: A limit counts as respected on the replay within this fraction of it.
+#: A torque or speed limit counts as respected within this fraction of it, a joint limit
+#: within :data:`ANGLE_TOLERANCE` [rad] (the optimizer stops on its constraints' boundary).
 LIMIT_TOLERANCE = 1e-3
+ANGLE_TOLERANCE = 1e-6
 
 
 @dataclass
 class Trace:
     """A run up to its first contact: the follower's states ``q``, ``dq`` (S, nq) at every
     step, the leader's capsules (S, Kl, 2, 3) (None without a leader), the contact step
-    ``k_hit`` (None: the run never touched), the pair (follower body row, judge column) that
-    touched and ``k_entry``, the step at which it last entered the sensing range."""
+    ``k_hit`` (None: the run never touched), the pair (judge row, judge column) that touched
+    and ``k_entry``, the step at which it last entered the sensing range (None: the
+    controller does not sense that body)."""
 
     q: np.ndarray
     dq: np.ndarray
@@ -93,7 +97,9 @@ def trace_to_contact(sim: Simulation) -> Trace:
         if lowest < 0.0:
             row, col = np.unravel_index(int(np.nanargmin(clear)), clear.shape)
             k_hit, pair = k, (int(row), int(col))
-            k_entry = within.get(int(row) * stride + int(col))
+            body = _sensed_body(sim, int(row))
+            if body is not None:
+                k_entry = within.get(body * stride + int(col))
             break
         sim.advance(step)
     return Trace(
@@ -105,6 +111,17 @@ def trace_to_contact(sim: Simulation) -> Trace:
         k_entry,
         lowest,
     )
+
+
+def _sensed_body(sim: Simulation, judge_row: int) -> int | None:
+    """The sensing layer's body row of a judge row (the judge has a row per follower capsule
+    and, for end-effector avoidance, the tool sphere last), or None when the controller does
+    not sense that body (a capsule under end-effector-only avoidance)."""
+    world = sim.world
+    assert world is not None
+    if world.bodies.whole_robot:
+        return judge_row
+    return 0 if judge_row == sim.follower.n_capsules else None
 
 
 @dataclass
@@ -119,7 +136,6 @@ class Escape:
     run_min_clearance: float | None = None
     escape_clearance: float | None = None
     replay_clearance: float | None = None
-    replay_self_clearance: float | None = None
     torque_use: float | None = None
     speed_use: float | None = None
     verdict: str = "did not touch"
@@ -148,6 +164,31 @@ class EscapeProblem:
         assert sim.avoidance is not None
         self.judge = sim.avoidance.judge
         self._cache: tuple[bytes, tuple[np.ndarray, ...]] | None = None
+        # the follower's self pairs, by coal (the judge measures obstacles and the leader)
+        caps = self.robot.capsules(trace.q[k0])
+        self._shapes = [
+            coal.Capsule(float(r), float(np.linalg.norm(c[1] - c[0])))
+            for c, r in zip(caps, self.robot.capsule_radii, strict=True)
+        ]
+        self._tfs = [coal.Transform3s() for _ in self._shapes]
+        self._request, self._result = coal.DistanceRequest(), coal.DistanceResult()
+        self._request.enable_signed_distance = True
+
+    def self_clearance(self, capsules: np.ndarray) -> float:
+        """The smallest distance [m] between the follower's self-collision pairs with its
+        capsules at ``capsules`` (K, 2, 3) (+inf without self pairs)."""
+        pairs = self.robot.self_collision_pairs
+        if not pairs:
+            return math.inf
+        for tf, (a, b) in zip(self._tfs, capsules.tolist(), strict=True):
+            place_capsule(tf, a, b)
+        lowest = math.inf
+        shapes, tfs, request, result = self._shapes, self._tfs, self._request, self._result
+        for a, b in pairs:
+            result.clear()
+            d = coal.distance(shapes[a], tfs[a], shapes[b], tfs[b], request, result)
+            lowest = min(lowest, float(d))
+        return lowest
 
     def accelerations(self, x: np.ndarray, times: np.ndarray) -> np.ndarray:
         """(T, nq) joint accelerations [rad/s^2] at ``times`` [s] from the start."""
@@ -156,7 +197,8 @@ class EscapeProblem:
 
     def rollout(self, x: np.ndarray, dt: float | None = None) -> tuple[np.ndarray, ...]:
         """(clearance, torque use, speed use, limit margin) (T,) along the motion of knot
-        values ``x``, integrated (semi-implicit Euler) at ``dt`` (default: the problem's)."""
+        values ``x``, integrated (semi-implicit Euler) at ``dt`` (default: the problem's);
+        the clearance is the judge's and the follower's self pairs' smallest."""
         dt = self.dt if dt is None else dt
         if dt == self.dt and self._cache is not None and self._cache[0] == x.tobytes():
             return self._cache[1]
@@ -180,7 +222,9 @@ class EscapeProblem:
             k = min(self.k0 + round((times[i] + dt) / self.sim.dt), self.sim.n_steps - 1)
             caps = None if leader is None else leader[min(k, len(leader) - 1)]
             point = self.robot.fk(q)[:3, 3] if tool else None
-            clear[i] = float(np.nanmin(self.judge(t, self.robot.capsules(q), caps, point)))
+            mine = self.robot.capsules(q)
+            judged = float(np.nanmin(self.judge(t, mine, caps, point)))
+            clear[i] = min(judged, self.self_clearance(mine))
         out = (clear, torque, speed, margin)
         if dt == self.dt:
             self._cache = (x.tobytes(), out)
@@ -208,8 +252,8 @@ class EscapeProblem:
         return round(self.horizon / self.dt)
 
     def starts(self) -> list[np.ndarray]:
-        """Initial knot values: the run's own accelerations (as far as the trace goes),
-        braking to rest over the horizon, and coasting."""
+        """Initial knot values: the run's own accelerations (as far as the trace goes) and
+        braking to rest over the horizon."""
         dq = self.trace.dq
         sim_dt = self.sim.dt
         own = []
@@ -217,8 +261,7 @@ class EscapeProblem:
             k = min(self.k0 + round(t / sim_dt), len(dq) - 2)
             own.append((dq[k + 1] - dq[k]) / sim_dt)
         brake = np.tile(-dq[self.k0] / max(self.horizon, 1e-9), (len(self.knot_times), 1))
-        coast = np.zeros((len(self.knot_times), self.nq))
-        return [np.array(own).ravel(), brake.ravel(), coast.ravel()]
+        return [np.array(own).ravel(), brake.ravel()]
 
     def solve(self, iterations: int = 60) -> tuple[np.ndarray, float]:
         """(best knot values, their rollout clearance) over the starts."""
@@ -239,41 +282,12 @@ class EscapeProblem:
             x = result.x[:-1]
             clear, torque, speed, margin = self.rollout(x)
             admissible = torque.max() <= 1 + LIMIT_TOLERANCE and speed.max() <= 1 + LIMIT_TOLERANCE
-            s = float(clear.min()) if admissible and margin.min() >= 0 else -math.inf
+            admissible = admissible and margin.min() >= -ANGLE_TOLERANCE
+            s = float(clear.min()) if admissible else -math.inf
             if best_x is None or s > best_s:
                 best_x, best_s = x, s
         assert best_x is not None
         return best_x, best_s
-
-    def self_clearance(self, x: np.ndarray, dt: float) -> float:
-        """The smallest distance [m] between the follower's self-collision pairs along the
-        motion of ``x`` at ``dt`` (coal)."""
-        pairs = self.robot.self_collision_pairs
-        if not pairs:
-            return math.inf
-        steps = round(self.horizon / dt)
-        ddq = self.accelerations(x, dt * np.arange(steps))
-        q, dq = self.trace.q[self.k0].copy(), self.trace.dq[self.k0].copy()
-        radii = self.robot.capsule_radii
-        caps0 = self.robot.capsules(q)
-        shapes = [
-            coal.Capsule(float(r), float(np.linalg.norm(c[1] - c[0])))
-            for c, r in zip(caps0, radii, strict=True)
-        ]
-        tfs = [coal.Transform3s() for _ in shapes]
-        request, result = coal.DistanceRequest(), coal.DistanceResult()
-        request.enable_signed_distance = True
-        lowest = math.inf
-        for i in range(steps):
-            dq = dq + dt * ddq[i]
-            q = q + dt * dq
-            for tf, (a, b) in zip(tfs, self.robot.capsules(q).tolist(), strict=True):
-                place_capsule(tf, a, b)
-            for a, b in pairs:
-                result.clear()
-                d = coal.distance(shapes[a], tfs[a], shapes[b], tfs[b], request, result)
-                lowest = min(lowest, float(d))
-        return lowest
 
 
 def escape_verdict(
@@ -282,12 +296,36 @@ def escape_verdict(
     lead: float | None = None,
     after: float = 0.3,
     knot_s: float = 0.05,
-    dt: float = 0.005,
-    iterations: int = 60,
+    dt: float = 0.01,
+    iterations: int = 30,
 ) -> Escape:
     """The oracle for the scenario file ``path`` (module docstring): the escape starts when
-    the touching pair entered the sensing range, or ``lead`` [s] before the contact."""
-    sim = Simulation(load_scenario(path))
+    the touching pair entered the sensing range, or ``lead`` [s] before the contact; knots
+    every ``knot_s`` [s], constraints every ``dt`` [s], ``iterations`` of SLSQP per start."""
+    return escape_of(
+        load_scenario(path),
+        path,
+        lead=lead,
+        after=after,
+        knot_s=knot_s,
+        dt=dt,
+        iterations=iterations,
+    )
+
+
+def escape_of(
+    scenario: Scenario,
+    name: str,
+    *,
+    lead: float | None = None,
+    after: float = 0.3,
+    knot_s: float = 0.05,
+    dt: float = 0.01,
+    iterations: int = 30,
+) -> Escape:
+    """:func:`escape_verdict` for a loaded ``scenario`` (reported as ``name``)."""
+    path = name
+    sim = Simulation(scenario)
     trace = trace_to_contact(sim)
     if trace.k_hit is None:
         return Escape(path, touched=False, run_min_clearance=trace.min_clearance)
@@ -295,20 +333,19 @@ def escape_verdict(
         k0 = max(0, trace.k_hit - round((0.5 if lead is None else lead) / sim.dt))
     else:
         k0 = trace.k_entry
-    fresh = Simulation(load_scenario(path))  # its own judge state and workspaces
+    fresh = Simulation(scenario)  # its own judge state and workspaces
     horizon = min((trace.k_hit - k0) * sim.dt + after, (sim.n_steps - 1 - k0) * sim.dt)
     knots = max(2, round(horizon / knot_s) + 1)
     problem = EscapeProblem(fresh, trace, k0, horizon, knots, dt)
     x, s = problem.solve(iterations)
     clear, torque, speed, margin = problem.rollout(x, dt=sim.dt)
-    self_clear = problem.self_clearance(x, sim.dt)
     admissible = (
         torque.max() <= 1 + LIMIT_TOLERANCE
         and speed.max() <= 1 + LIMIT_TOLERANCE
-        and margin.min() >= 0.0
+        and margin.min() >= -ANGLE_TOLERANCE
     )
     replay = float(clear.min())
-    avoidable = admissible and replay > 0.0 and self_clear > 0.0
+    avoidable = admissible and replay > 0.0
     return Escape(
         path,
         touched=True,
@@ -317,7 +354,6 @@ def escape_verdict(
         run_min_clearance=trace.min_clearance,
         escape_clearance=s,
         replay_clearance=replay,
-        replay_self_clearance=self_clear,
         torque_use=float(torque.max()),
         speed_use=float(speed.max()),
         verdict="avoidable" if avoidable else "no escape found",
@@ -329,12 +365,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("scenes", nargs="+", help="scenario files of runs that touched")
     parser.add_argument("--lead", type=float, default=None, help="start this long before")
     parser.add_argument("--after", type=float, default=0.3, help="horizon past the contact [s]")
-    parser.add_argument("--iterations", type=int, default=60, help="SLSQP iterations per start")
+    parser.add_argument("--iterations", type=int, default=30, help="SLSQP iterations per start")
     args = parser.parse_args(argv)
     for scene in args.scenes:
-        answer = escape_verdict(
-            scene, lead=args.lead, after=args.after, iterations=args.iterations
-        )
+        answer = escape_verdict(scene, lead=args.lead, after=args.after, iterations=args.iterations)
         print(json.dumps(asdict(answer)), flush=True)
     return 0
 

@@ -196,7 +196,7 @@ class Oracle(NamedTuple):
         every step), each sample's answer held until the next sample. Sampling the line of
         sight at the search's rate instead would miscount an occlusion by up to a sample on
         either side (0.1 s at 10 Hz, 0.6 % of a 16 s run)."""
-        clear = result.log["line_of_sight_clear"].all(axis=1)
+        clear: np.ndarray = np.all(result.log["line_of_sight_clear"], axis=1)
         held = self.held(len(clear))
         return float(clear[held].mean()) if held.any() else float("nan")
 
