@@ -203,9 +203,10 @@ class ClearView:
 
     ``field`` the distance field (5.1) on the sight clearance (its cap bounds each pair's
     commanded push) [m/s^2]; ``camera_offset`` (3,) [m] the camera's position in the tool
-    frame and ``camera_rotation`` (3, 3) its axes in the tool frame (the mount); ``damping``
-    the factor k of the damped inverse, or ``inverse`` the follower law's singularity-robust
-    one (:class:`~escort.control.inverse.DampedInverse`, preferred); ``priority`` project the push
+    frame and ``camera_rotation`` (3, 3) its axes in the tool frame (the mount); ``inverse``
+    the follower law's singularity-robust inverse (:class:`~escort.control.inverse.DampedInverse`;
+    default: one with the default damping), so that the push maps as the follower law's
+    terms do; ``priority`` project the push
     against the collision pairs and joint limits that push (False: add it as it is);
     ``joint_limits`` the avoidance law's joint-limit field, if any; ``up`` (3,) the look-at
     objective's up (the aimed frame's x is z x up); ``max_depth`` [m] the depth through an
@@ -219,7 +220,6 @@ class ClearView:
         field: DistanceField,
         *,
         camera_offset: np.ndarray | None = None,
-        damping: float = 1e-3,
         inverse: DampedInverse | None = None,
         priority: bool = True,
         joint_limits: JointLimitField | None = None,
@@ -242,8 +242,7 @@ class ClearView:
         self.holding, self._blocked = True, False
         self.reach = field.rho0
         self.offset = np.zeros(3) if camera_offset is None else np.asarray(camera_offset, float)
-        self.damping2 = float(damping) ** 2
-        self.inverse = inverse
+        self.inverse = DampedInverse() if inverse is None else inverse
         self.priority = bool(priority)
         self.joint_limits = joint_limits
         self.up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float)
@@ -393,13 +392,9 @@ class ClearView:
         self, kin: Kinematics, tau: np.ndarray, G: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """(J^-T tau, the rows c_j = J^-T g_j of G (m, nq)) with the damped inverse (5.33),
-        (J J^T + k^2 I)^-1 J (.), in one solve."""
-        J = kin.J
+        (J J^T + lambda^2 I)^-1 J (.), in one solve."""
         rhs = tau[:, None] if G is None or not len(G) else np.column_stack([tau, G.T])
-        if self.inverse is not None:  # the follower law's, so that both map alike
-            X = self.inverse.factor(kin).transpose_solve(rhs)
-        else:
-            X = np.linalg.solve(J @ J.T + self.damping2 * np.eye(6), J @ rhs)
+        X = self.inverse.factor(kin).transpose_solve(rhs)
         return X[:, 0], X[:, 1:].T
 
     def _constraint_directions(

@@ -598,7 +598,6 @@ def build_camera(
             DistanceField(cv.eta, cv.rho0, max_force=cv.max_force),
             camera_offset=camera.mount[:3, 3],
             camera_rotation=camera.mount[:3, :3],
-            damping=controller.damping,
             inverse=inverse,
             priority=cv.priority,
             joint_limits=None if limits is None else limits.field,
