@@ -71,10 +71,20 @@ class Motion(ABC):
     kind: ClassVar[str] = "motion"
     #: False when the state never changes (the estimator then caches it).
     moving: bool = True
+    #: False when the rotation never changes (the frame only translates: :meth:`position`
+    #: then says where it is); True when it may.
+    turns: bool = True
 
     @abstractmethod
     def state(self, t: float) -> MovingFrame:
         """The frame's pose, twist and acceleration at time ``t`` [s]."""
+
+    def position(self, t: float) -> tuple[float, float, float]:
+        """The frame's origin at ``t`` [s], the floats of ``state(t).x``: what the exact
+        clearance judge reads of a motion that does not turn, every step (the motions below
+        compute it alone, at a fifth of the cost of the state)."""
+        x = self.state(t).x
+        return float(x[0]), float(x[1]), float(x[2])
 
 
 @_register("static")
@@ -82,6 +92,7 @@ class Static(Motion):
     """A fixed pose: ``position`` [m] and ``rotation`` (see :func:`~escort.spatial.as_rotation`)."""
 
     moving = False
+    turns = False
 
     def __init__(self, position: ArrayLike = (0.0, 0.0, 0.0), rotation: Rotation = None):
         self._state = MovingFrame.at_rest(
@@ -113,6 +124,7 @@ class Linear(Motion):
         self.omega = _point3(angular_velocity, "Linear: angular_velocity")
         self.t0 = as_finite(t0, "Linear: t0")
         self._spin = bool(np.any(self.omega != 0.0))
+        self.turns = self._spin
         self._p, self._v = self.p0.tolist(), self.v.tolist()
 
     def state(self, t: float) -> MovingFrame:
@@ -127,6 +139,11 @@ class Linear(Motion):
             _ZERO3,
             _ZERO3,
         )
+
+    def position(self, t: float) -> tuple[float, float, float]:
+        dt = t - self.t0
+        (px, py, pz), (vx, vy, vz) = self._p, self._v
+        return px + vx * dt, py + vy * dt, pz + vz * dt
 
 
 def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -166,6 +183,7 @@ class Circular(Motion):
         self.phase = as_finite(phase, "Circular: phase")
         self.R0 = as_rotation(rotation, "Circular: rotation")
         self.spin = bool(spin)
+        self.turns = self.spin
         self.e1, self.e2 = _perpendicular_basis(self.axis)
         self._e1, self._e2, self._c = self.e1.tolist(), self.e2.tolist(), self.c.tolist()
 
@@ -186,6 +204,18 @@ class Circular(Motion):
             return MovingFrame(p, R, v, w * self.axis, a, _ZERO3)
         return MovingFrame(p, self.R0, v, _ZERO3, a, _ZERO3)
 
+    def position(self, t: float) -> tuple[float, float, float]:
+        th = self.w * t + self.phase
+        c, s = math.cos(th), math.sin(th)
+        r = self.radius
+        (e1x, e1y, e1z), (e2x, e2y, e2z) = self._e1, self._e2
+        cx, cy, cz = self._c
+        return (
+            cx + r * (c * e1x + s * e2x),
+            cy + r * (c * e1y + s * e2y),
+            cz + r * (c * e1z + s * e2z),
+        )
+
 
 @_register("oscillating")
 class Oscillating(Motion):
@@ -193,6 +223,8 @@ class Oscillating(Motion):
 
     ``amplitude`` [m] per axis, ``frequency`` [Hz], ``phase`` [rad]; constant ``rotation``.
     """
+
+    turns = False
 
     def __init__(
         self,
@@ -224,6 +256,11 @@ class Oscillating(Motion):
             _ZERO3,
         )
 
+    def position(self, t: float) -> tuple[float, float, float]:
+        s = math.sin(2.0 * math.pi * self.f * t + self.phase)
+        (cx, cy, cz), (ax, ay, az) = self._c, self._A
+        return cx + ax * s, cy + ay * s, cz + az * s
+
 
 @_register("waypoints")
 class Waypoints(Motion):
@@ -232,6 +269,8 @@ class Waypoints(Motion):
     Twice continuously differentiable, at rest at the first and last waypoints, held there
     before ``times[0]`` and after ``times[-1]``. Constant ``rotation``.
     """
+
+    turns = False
 
     def __init__(self, points: ArrayLike, times: ArrayLike, rotation: Rotation = None):
         try:

@@ -67,6 +67,26 @@ def test_rates_match_finite_differences(name, t):
     assert st.acceleration.shape == (6,)
 
 
+POSITION_CASES = {
+    **MOTION_CASES,
+    "linear_no_spin": Linear([0.1, 0.2, 0.3], [1.0, -0.5, 0.2], [0.3, 0.0, 0.1], t0=0.3),
+    "circular_about_x": Circular([0.5, 0.0, 1.0], 0.3, 2.0, [1.0, 0.0, 0.0], phase=0.4),
+}
+
+
+@pytest.mark.parametrize("name", sorted(POSITION_CASES))
+def test_position_is_the_state_s_origin_and_turns_says_whether_the_rotation_moves(name):
+    """What the clearance judge reads of a motion: position(t) gives exactly the floats of
+    state(t).x, and a motion that says it does not turn keeps one rotation."""
+    m = POSITION_CASES[name]
+    times = [-0.4, 0.0, 0.13, 0.9, 1.35, 2.2, 3.7, 11.0]
+    for t in times:
+        assert m.position(t) == tuple(m.state(t).x.tolist()), t
+    rotations = [m.state(t).R for t in times]
+    constant = all(np.array_equal(R, rotations[0]) for R in rotations)
+    assert constant == (not m.turns)
+
+
 def test_waypoints_pass_through_and_rest_at_the_ends():
     pts = np.array([[0, 0, 0], [1, 0.5, 0], [1.5, 1.0, 0.5], [0.5, 0.2, 0.1]], float)
     times = [0.0, 1.0, 1.7, 3.0]
