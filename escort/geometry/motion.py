@@ -76,6 +76,13 @@ class Motion(ABC):
     def state(self, t: float) -> MovingFrame:
         """The frame's pose, twist and acceleration at time ``t`` [s]."""
 
+    def speed_bound(self, reach: float) -> float:
+        """An upper bound [m/s] on the speed of every material point within ``reach`` [m] of
+        the frame's origin, at every time (the estimator's broad phase lets an obstacle
+        sleep on it). ``inf`` (the default) when the motion cannot bound it: such an
+        obstacle is measured at every update."""
+        return math.inf
+
 
 @_register("static")
 class Static(Motion):
@@ -90,6 +97,9 @@ class Static(Motion):
 
     def state(self, t: float) -> MovingFrame:
         return self._state
+
+    def speed_bound(self, reach: float) -> float:
+        return 0.0
 
 
 @_register("linear")
@@ -127,6 +137,10 @@ class Linear(Motion):
             _ZERO3,
             _ZERO3,
         )
+
+    def speed_bound(self, reach: float) -> float:
+        """|v| + |omega| reach: the twist is constant."""
+        return float(np.linalg.norm(self.v) + np.linalg.norm(self.omega) * reach)
 
 
 def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,6 +200,11 @@ class Circular(Motion):
             return MovingFrame(p, R, v, w * self.axis, a, _ZERO3)
         return MovingFrame(p, self.R0, v, _ZERO3, a, _ZERO3)
 
+    def speed_bound(self, reach: float) -> float:
+        """r |w| for the origin, plus |w| reach when the frame spins."""
+        w = abs(self.w)
+        return self.radius * w + (w * reach if self.spin else 0.0)
+
 
 @_register("oscillating")
 class Oscillating(Motion):
@@ -223,6 +242,10 @@ class Oscillating(Motion):
             np.array([ax * ws, ay * ws, az * ws]),
             _ZERO3,
         )
+
+    def speed_bound(self, reach: float) -> float:
+        """2 pi f |amplitude| (a translation: every point moves alike)."""
+        return 2.0 * math.pi * self.f * float(np.linalg.norm(self.A))
 
 
 @_register("waypoints")
@@ -290,6 +313,30 @@ class Waypoints(Motion):
         acc = a * M[i] + b * M[i + 1]
         return MovingFrame(p, self.R0, v, _ZERO3, acc, _ZERO3)
 
+    def speed_bound(self, reach: float) -> float:
+        """The spline's largest speed: on each interval every velocity component is a
+        quadratic in the local time, whose largest magnitude is at an end or at its vertex;
+        the norm of the per-component maxima bounds the speed (a translation)."""
+        T, P, M = self.times, self.points, self._M
+        h = np.diff(T)[:, None]
+        slope = np.diff(P, axis=0) / h
+        m0, m1 = M[:-1], M[1:]
+
+        def velocity(b: np.ndarray) -> np.ndarray:  # b in [0, 1]: (t - T[i]) / h
+            a = 1.0 - b
+            return slope + (-(3 * a * a - 1) * m0 + (3 * b * b - 1) * m1) * h / 6.0
+
+        dm = m0 - m1
+        vertex = np.clip(np.divide(m0, dm, out=np.zeros_like(dm), where=dm != 0.0), 0.0, 1.0)
+        peak = np.maximum.reduce(
+            [
+                np.abs(velocity(np.zeros_like(dm))),
+                np.abs(velocity(np.ones_like(dm))),
+                np.abs(velocity(vertex)),
+            ]
+        )
+        return float(np.linalg.norm(peak.max(axis=0)))
+
 
 @_register("swing")
 class Swing(Motion):
@@ -343,6 +390,12 @@ class Swing(Motion):
             cross3(alpha, r) + cross3(omega, w_r),
             alpha,
         )
+
+    def speed_bound(self, reach: float) -> float:
+        """|theta'| <= |amplitude| 2 pi f about the pivot, times the farthest such point's
+        distance from the pivot axis (at most |offset| + reach)."""
+        w = abs(self.amplitude) * 2.0 * math.pi * self.frequency
+        return w * (float(np.linalg.norm(self.offset)) + reach)
 
 
 @_register("link")

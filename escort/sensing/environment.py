@@ -9,8 +9,10 @@ bodies'). A scenario picks one with ``[avoidance] backend``:
 - ``"estimator"`` (default): the thesis's dynamic shortest-distance estimator
   (:class:`~escort.geometry.DistanceEstimator`: closed forms for half-spaces, spheres,
   capsules and boxes, the warm-started steepest descent (4.15), (4.32) for everything else);
-  ``options`` are its keyword arguments (``[avoidance.estimator]``). It reports every pair
-  (with witnesses), the ones beyond the sensing range +inf;
+  ``options`` are its keyword arguments (``[avoidance.estimator]``), with its broad phase
+  on unless ``broad_phase = false``. It reports every pair, the ones beyond the sensing
+  range +inf, with witnesses (NaN for the obstacles its broad phase lets sleep, beyond twice
+  the sensing range);
 - ``"exact"``: coal (:class:`~escort.sensing.coal_pairs.CoalPairs`), for obstacles that coal
   represents; witnesses only within the sensing range.
 """
@@ -63,17 +65,50 @@ class EstimatorSensor:
             bodies.radii,
             sensing_range=sensing_range,
             pair_mask=mask,
-            **(options or {}),
+            **{"broad_phase": True, **(options or {})},
         )
+        self._kept: PairBlock | None = None
 
     def measure(
         self, t: float, kin: Kinematics, segments: np.ndarray, velocities: np.ndarray
     ) -> PairBlock:
-        g = self.estimator.update(t, segments, velocities, checked=False)  # the 1 kHz path
-        distance = np.where(g.distance <= self.sensing_range, g.distance, np.inf)
+        """With the broad phase, the block may be this sensor's own arrays, valid until its
+        next measure (:attr:`lends`: :meth:`World.sense <escort.sensing.world.World.sense>`
+        copies them into the step's block)."""
+        est = self.estimator
+        some, g, slept = est.update_awake(t, segments, velocities, checked=False)  # 1 kHz
+        if some is None:
+            distance = np.where(g.distance <= self.sensing_range, g.distance, np.inf)
+            if self.mask is not None:
+                distance[~self.mask] = np.inf
+            return PairBlock(distance, g.d_dot, g.normal, g.robot_surface_point(), g.obstacle_point)
+        # The broad phase measured the awake obstacles only: write them (and +inf / NaN for
+        # those that fell asleep) into the kept block, so that no work is done on the others.
+        block = self._kept
+        if block is None:
+            K, M = g.distance.shape[0], est.M
+            block = self._kept = PairBlock(
+                np.full((K, M), np.inf),
+                *(np.full((K, M, 3) if i else (K, M), np.nan) for i in (0, 1, 1, 1)),
+            )
+        if len(slept):
+            block.distance[:, slept] = np.inf
+            for a in block[1:]:
+                a[:, slept] = np.nan
+        d = np.where(g.distance <= self.sensing_range, g.distance, np.inf)
         if self.mask is not None:
-            distance[~self.mask] = np.inf
-        return PairBlock(distance, g.d_dot, g.normal, g.robot_surface_point(), g.obstacle_point)
+            d[~self.mask[:, some]] = np.inf
+        block.distance[:, some] = d
+        block.d_dot[:, some] = g.d_dot
+        block.normal[:, some] = g.normal
+        block.robot_point[:, some] = g.robot_surface_point()
+        block.obstacle_point[:, some] = g.obstacle_point
+        return block
+
+    @property
+    def lends(self) -> bool:
+        """Whether :meth:`measure` may return arrays it writes again at its next call."""
+        return self.estimator.broad_phase is not None
 
 
 class CoalSensor:

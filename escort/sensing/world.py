@@ -13,7 +13,8 @@
 :class:`~escort.sensing.contacts.Sensed`: the dense block of every (body, obstacle or leader
 capsule) pair for the log, and the contacts within the sensing range for the avoidance law.
 The sensing range is applied here, once; the sources use it only to skip work (the estimator
-freezes far descents, coal reads back near witnesses only).
+freezes far descents and lets obstacles beyond twice the range sleep, coal reads back near
+witnesses only).
 """
 
 from __future__ import annotations
@@ -93,8 +94,11 @@ class World:
         """This step's measurement at time ``t`` [s] (module docstring)."""
         seg, vel = self.bodies.segments(kin)
         blocks = []
-        if self.environment_sensor is not None:
-            blocks.append(self.environment_sensor.measure(t, kin, seg, vel))
+        sensor = self.environment_sensor
+        lent = False
+        if sensor is not None:
+            blocks.append(sensor.measure(t, kin, seg, vel))
+            lent = getattr(sensor, "lends", False)
         self_contacts = None
         if self.links is not None:
             block, self_contacts = self.links.measure(
@@ -102,7 +106,10 @@ class World:
             )
             if self.Kl:
                 blocks.append(block)
-        pairs = PairBlock.join(blocks) if blocks else self._empty_block()
+        if len(blocks) == 1 and lent:  # the sensor's own arrays: the step keeps a copy
+            pairs = PairBlock(*(a.copy() for a in blocks[0]))
+        else:
+            pairs = PairBlock.join(blocks) if blocks else self._empty_block()
         active = pairs.distance <= self.sensing_range
         contacts = self._contacts(pairs, active)
         if self_contacts is not None:

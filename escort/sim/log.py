@@ -435,7 +435,8 @@ FIELDS: tuple[Field, ...] = (
         lambda L: (L.Ke, L.Pm, 3),
         lambda s: s.step.sensed.pairs.robot_point.ravel(),
         "m",
-        "the controller's witness point on the robot body's surface",
+        "the controller's witness point on the robot body's surface (NaN for an obstacle the "
+        "estimator's broad phase let sleep: beyond twice the sensing range, not measured)",
         "world",
     ),
     _f(
@@ -443,7 +444,7 @@ FIELDS: tuple[Field, ...] = (
         lambda L: (L.Ke, L.Pm, 3),
         lambda s: s.step.sensed.pairs.obstacle_point.ravel(),
         "m",
-        "its witness point on the obstacle's surface",
+        "its witness point on the obstacle's surface (NaN likewise)",
         "world",
     ),
     _f(

@@ -29,7 +29,12 @@ motion has to be tracked.
 Broad phase: a pair whose bounding-sphere distance exceeds the sensing range is inactive; a descent
 batch whose pairs are all inactive is not iterated at all (its state is frozen and restarted
 when it comes near), and the inactive pairs of an iterated batch ride along at the marginal
-cost of one more array element.
+cost of one more array element. With ``broad_phase=True`` (the controller's sensing) an
+obstacle beyond twice the sensing range sleeps: neither measured nor read until, by its
+motion's speed bound and the robot's odometer, it may have come back
+(:mod:`~escort.geometry.estimator.broad_phase`); the awake obstacles are measured by
+batches of their subsets (:mod:`~escort.geometry.estimator.awake`), with the same results
+within range.
 
 The modules, one concept each:
 
@@ -43,7 +48,9 @@ The modules, one concept each:
 - :mod:`~escort.geometry.estimator.halfspaces`, :mod:`~escort.geometry.estimator.capsules`,
   :mod:`~escort.geometry.estimator.boxes`: the closed forms;
 - :mod:`~escort.geometry.estimator.descent_batch` and
-  :mod:`~escort.geometry.estimator.canonical`: the descent and its shapes' evaluation.
+  :mod:`~escort.geometry.estimator.canonical`: the descent and its shapes' evaluation;
+- :mod:`~escort.geometry.estimator.broad_phase` and
+  :mod:`~escort.geometry.estimator.awake`: the sleeping obstacles and the awake columns.
 """
 
 from escort.geometry.estimator.batch import Batch, BatchInput

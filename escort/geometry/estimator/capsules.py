@@ -18,7 +18,7 @@ from escort.geometry.estimator.batch import Batch, BatchInput
 from escort.geometry.fast_ops import dot, matvec
 from escort.geometry.shapes import Capsule, Sphere
 
-__all__ = ["CapsuleBatch", "fallback_normal"]
+__all__ = ["CapsuleBatch", "fallback_normal", "outer_dot"]
 
 _EZ = np.array([0.0, 0.0, 1.0])
 _EX = np.array([1.0, 0.0, 0.0])
@@ -34,6 +34,15 @@ def fallback_normal(u_robot: np.ndarray, u_obs: np.ndarray) -> np.ndarray:
     n2 = np.sum(c * c, -1)
     ok = n2 > 1e-24
     return np.where(ok[..., None], c / np.sqrt(np.where(ok, n2, 1.0))[..., None], _EZ)
+
+
+def outer_dot(x: np.ndarray, yT: np.ndarray) -> np.ndarray:
+    """(N, M): the dot products of the rows of ``x`` (N, 3) with the columns of ``yT`` (3, M),
+    element by element: unlike a matrix product (BLAS, whose rounding depends on the
+    matrices' sizes), each entry is the same whatever the other rows and columns, so a
+    batch measured on a subset of its columns (the broad phase's awake ones) gets the same
+    bits as measured whole."""
+    return x[:, 0:1] * yT[0] + x[:, 1:2] * yT[1] + x[:, 2:3] * yT[2]
 
 
 class CapsuleBatch(Batch):
@@ -77,9 +86,11 @@ class CapsuleBatch(Batch):
         b0, v, ee, vb0, b0T, vT = self._world_axes(inputs)
         seg = inputs.segments
         a0, u = seg.start, seg.axis
-        bb = u @ vT
-        c = seg.axis_dot_start[:, None] - u @ b0T  # d1 . (a0 - b0)
-        f = a0 @ vT - vb0  # d2 . (a0 - b0)
+        K = seg.n_segments
+        ua = outer_dot(seg.axis_start, vT)  # (2K, Mc): d1 . d2, then a0 . d2
+        bb = ua[:K]
+        c = seg.axis_dot_start[:, None] - outer_dot(u, b0T)  # d1 . (a0 - b0)
+        f = ua[K:] - vb0  # d2 . (a0 - b0)
         aa = seg.axis_len2[:, None]
         s = np.minimum(np.maximum((bb * f - c * ee) / (aa * ee - bb * bb + 1e-300), 0.0), 1.0)
         t = np.minimum(np.maximum((bb * s + f) / ee, 0.0), 1.0)

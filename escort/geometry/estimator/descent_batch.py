@@ -72,7 +72,29 @@ class DescentBatch(Batch):
         self.fresh: np.ndarray | None = None
         self._buf: np.ndarray | None = None
         self._near_prev = False
+        self._reseed = False
         self.evaluator.reset()
+
+    def adopt(self, other: DescentBatch, mine: np.ndarray, theirs: np.ndarray) -> None:
+        """Take over ``other``'s warm start where the two batches share columns (my columns
+        ``mine`` are its ``theirs``; the broad phase moves pairs between the batches of a
+        column group's awake subsets); every other pair starts fresh, from the bounding
+        sphere. The pieces at psi are evaluated again at the next update (the same numbers
+        the other batch kept: the evaluation is point by point)."""
+        self.reset()
+        if other.psi is None:
+            return
+        self._allocate(other.psi.shape[0])
+        assert self.psi is not None
+        assert self.fresh is not None
+        self.psi[:, mine] = other.psi[:, theirs]
+        assert other.fresh is not None
+        self.fresh[:, mine] = other.fresh[:, theirs]
+        self._radius[:, mine] = other._radius[:, theirs]
+        self._last_step[:, mine] = other._last_step[:, theirs]
+        self._last_len[:, mine] = other._last_len[:, theirs]
+        self._near_prev = other._near_prev
+        self._reseed = True
 
     def _allocate(self, K: int) -> None:
         """The per-pair state for K segments, every pair fresh."""
@@ -97,7 +119,7 @@ class DescentBatch(Batch):
         if not self._near_prev and self._all_far(inputs, A, U, R, p):
             return
         assert self.fresh is not None
-        if self.fresh.any():
+        if self._reseed or self.fresh.any():
             self._restart(A, U, inv_uu)
         prm, cap = self.params, self.cap
         psi, pieces = self.psi, self.pieces
@@ -199,6 +221,7 @@ class DescentBatch(Batch):
         self._last_step = np.where(fresh[..., None], 0.0, self._last_step)
         self._last_len = np.where(fresh, np.inf, self._last_len)
         fresh[:] = False
+        self._reseed = False
 
     def _broad_phase(
         self, inputs: BatchInput, A: np.ndarray, U: np.ndarray

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -18,8 +19,10 @@ from numpy.typing import ArrayLike
 from escort.errors import ShapeError
 from escort.geometry.base import Shape
 from escort.geometry.checks import as_count, as_positive, as_segments, as_time
+from escort.geometry.estimator.awake import AwakeColumns
 from escort.geometry.estimator.batch import Batch, BatchInput
 from escort.geometry.estimator.boxes import BoxBatch
+from escort.geometry.estimator.broad_phase import SLEEP_HYSTERESIS, BroadPhase
 from escort.geometry.estimator.canonical import descent_pieces
 from escort.geometry.estimator.capsules import CapsuleBatch
 from escort.geometry.estimator.columns import ColumnBuffers, ColumnKind, ColumnLayout
@@ -34,7 +37,7 @@ from escort.geometry.pair_grid import PairGrid
 from escort.geometry.ranges import DEFAULT_RANGE
 from escort.geometry.shapes import Box, Capsule, HalfSpace, Primitive, Sphere
 
-__all__ = ["DistanceEstimator"]
+__all__ = ["AwakeGrid", "DistanceEstimator"]
 
 _BATCHES: dict[str, type[Batch]] = {
     "halfspace": HalfSpaceBatch,
@@ -67,6 +70,15 @@ class DistanceEstimator:
             ``"all"``: for boxes too; ``False``: every bounded obstacle through the descent.
         pair_mask: (K, M) bool, False for pairs never to report as active (e.g. the robot's
             base column against the floor it stands on); can be overridden per update.
+        broad_phase: let obstacles far beyond the sensing range sleep
+            (:mod:`~escort.geometry.estimator.broad_phase`): not measured, their motion not
+            read, their pairs reported +inf with NaN witnesses and rates, until they may have
+            come back within ``wake_distance``. Pairs within the sensing range are measured
+            as without it (closed forms: the same bits). Off by default (every pair of the
+            grid measured); the controller's sensing turns it on
+            (:class:`~escort.sensing.environment.EstimatorSensor`).
+        wake_distance: [m] the bounding-sphere distance within which an obstacle is awake
+            (default twice the sensing range; at least the sensing range).
 
     Attributes:
         params: the :class:`~escort.geometry.estimator.params.DescentParams`.
@@ -90,6 +102,8 @@ class DistanceEstimator:
         damping: float = 1e-9,
         closed_form: bool | str = True,
         pair_mask: ArrayLike | None = None,
+        broad_phase: bool = False,
+        wake_distance: float | None = None,
     ):
         owner = "DistanceEstimator"
         obs = as_obstacles(obstacles, owner)
@@ -113,6 +127,34 @@ class DistanceEstimator:
         ]
         self.frames = ObstacleFrames(obs, self.layout)
         self._t_prev: float | None = None
+        self.broad_phase: BroadPhase | None = None
+        #: the obstacles measured at the last update (int array), None: all of them
+        self.measured: np.ndarray | None = None
+        if not isinstance(broad_phase, bool):
+            raise ShapeError(f"{owner}: broad_phase must be True or False, got {broad_phase!r}")
+        if broad_phase:
+            wake = 2.0 * self.sensing_range if wake_distance is None else wake_distance
+            wake = as_positive(wake, f"{owner}: wake_distance")
+            if wake < self.sensing_range:
+                raise ShapeError(
+                    f"{owner}: wake_distance must be at least the sensing range "
+                    f"({self.sensing_range} m), got {wake}"
+                )
+            bp = BroadPhase(obs, K, self.radii, wake, wake + SLEEP_HYSTERESIS * self.sensing_range)
+            if len(bp.sleepers):
+                self.broad_phase = bp
+                self._awake = AwakeColumns(
+                    self.layout,
+                    self.batches,
+                    lambda g, cols, shapes, static: self._batch(
+                        self.layout.groups[g].group[0], cols, shapes, static
+                    ),
+                )
+                self._persistent = _asleep_grid(K, self.M)
+                self._slept: list[np.ndarray] = []
+                self._moving = [o.motion.moving for o in obs]
+                self._all_moving = [m for m in range(self.M) if self._moving[m]]
+                self._wake_all()
 
     @property
     def names(self) -> list[str]:
@@ -162,11 +204,26 @@ class DistanceEstimator:
         return _BATCHES[method](columns, shapes, static)
 
     def reset(self) -> None:
-        """Forget the warm start (the next update starts every descent from scratch)."""
+        """Forget the warm start (the next update starts every descent from scratch) and
+        wake every obstacle."""
         for b in self.batches:
             b.reset()
         self._t_prev = None
         self.frames.reset()
+        if self.broad_phase is not None:
+            self.broad_phase.reset()
+            self._awake.reset()
+            self._persistent = _asleep_grid(self.K, self.M)
+            self._slept.clear()
+            self._wake_all()
+        self.measured = None
+
+    def _wake_all(self) -> None:
+        """The broad phase's bookkeeping with every obstacle awake."""
+        self._whole = True  # every group measured by its whole batch
+        self._awake_moving = list(self._all_moving)
+        self._awake_moving_columns = self.frames.columns_of(self._awake_moving)
+        self.measured = None
 
     # ------------------------------------------------------------------ the step
     def update(
@@ -190,6 +247,77 @@ class DistanceEstimator:
         ``checked=False`` skips the finiteness checks: the control loop's path (escort.sim),
         for segments from a robot model it has checked once.
         """
+        seg, mask, dt = self._prepare(t, segments, segment_velocities, dt, pair_mask, checked)
+        if self.broad_phase is not None:
+            idx, grid = self._update_awake(t, seg, segment_velocities, dt, mask)
+            self._slept.clear()  # (the dense grid shows them: +inf, NaN)
+            return grid if idx is None else self._dense(idx, grid, mask)
+        spin = self.frames.at(t) if self.frames.moving else False
+        return self._measure_all(t, seg, segment_velocities, dt, mask, spin)
+
+    def update_awake(
+        self,
+        t: float,
+        segments: ArrayLike,
+        segment_velocities: ArrayLike | None = None,
+        dt: float | None = None,
+        pair_mask: ArrayLike | None = None,
+        *,
+        checked: bool = True,
+    ) -> AwakeGrid:
+        """:meth:`update` without the asleep obstacles' columns: the awake obstacles'
+        indices (None: every obstacle, ``grid`` then dense), their (K, n) ``grid``, and the
+        obstacles that fell asleep since the last call (their columns are to be read as +inf
+        with NaN witnesses from now on). Without the broad phase, :meth:`update` as
+        ``AwakeGrid(None, grid, [])``. The control loop's path: no dense copies of the
+        asleep columns."""
+        if self.broad_phase is None:
+            return AwakeGrid(
+                None,
+                self.update(t, segments, segment_velocities, dt, pair_mask, checked=checked),
+                _NO_OBSTACLES,
+            )
+        seg, mask, dt = self._prepare(t, segments, segment_velocities, dt, pair_mask, checked)
+        idx, grid = self._update_awake(t, seg, segment_velocities, dt, mask)
+        slept = np.concatenate(self._slept) if self._slept else _NO_OBSTACLES
+        self._slept.clear()
+        return AwakeGrid(idx, grid, slept)
+
+    def _dense(self, idx: np.ndarray, grid: PairGrid, mask: np.ndarray | None) -> PairGrid:
+        """The awake obstacles' grid written into the kept (K, M) one; fresh copies of it."""
+        kept = self._persistent
+        kept.distance[:, idx] = grid.distance
+        kept.segment_param[:, idx] = grid.segment_param
+        kept.robot_point[:, idx] = grid.robot_point
+        kept.obstacle_point[:, idx] = grid.obstacle_point
+        kept.normal[:, idx] = grid.normal
+        kept.d_dot[:, idx] = grid.d_dot
+        out = kept.distance.copy()
+        active = out <= self.sensing_range
+        if mask is not None:
+            active &= mask
+        return PairGrid(
+            out,
+            kept.d_dot.copy(),
+            kept.segment_param.copy(),
+            kept.robot_point.copy(),
+            kept.obstacle_point.copy(),
+            kept.normal.copy(),
+            active,
+            out < 0.0,
+            self.radii,
+        )
+
+    def _prepare(
+        self,
+        t: float,
+        segments: ArrayLike,
+        segment_velocities: ArrayLike | None,
+        dt: float | None,
+        pair_mask: ArrayLike | None,
+        checked: bool,
+    ) -> tuple[np.ndarray, np.ndarray | None, float]:
+        """The checked segments (K, 2, 3), this update's pair mask and step."""
         if checked:
             seg = as_segments(segments, "DistanceEstimator.update", self.K)
             self._check_step(t, segment_velocities, dt)
@@ -202,8 +330,83 @@ class DistanceEstimator:
         if dt is None:
             dt = (t - self._t_prev) if (self._t_prev is not None and t > self._t_prev) else 1e-3
         self._t_prev = t
-        spin = self.frames.at(t) if self.frames.moving else False
         mask = self.pair_mask if pair_mask is None else self._check_mask(pair_mask)
+        return seg, mask, float(dt)
+
+    def _update_awake(
+        self,
+        t: float,
+        seg: np.ndarray,
+        segment_velocities: ArrayLike | None,
+        dt: float,
+        mask: np.ndarray | None,
+    ) -> tuple[np.ndarray | None, PairGrid]:
+        """The update with the broad phase: only the awake obstacles are read and measured.
+        Returns their indices (None: all) and their (K, n) grid."""
+        bp = self.broad_phase
+        assert bp is not None
+        frames, layout = self.frames, self.layout
+        checked = bp.due(t, seg)
+        read, read_columns = self._awake_moving, self._awake_moving_columns
+        if len(checked):
+            extra = [
+                m for m in bp.sleepers[checked].tolist() if self._moving[m] and not bp.awake[m]
+            ]
+            if extra:
+                read = read + extra
+                read_columns = frames.columns_of(read)
+        spin = frames.at(t, read, read_columns) if read else frames.spin
+        if len(checked):
+            woke, slept = bp.settle(t, checked, seg, frames.rotation, frames.position, dt)
+            if len(slept):
+                _write_asleep(self._persistent, slept)
+                self._slept.append(slept)
+            if len(woke) or len(slept):
+                self._awake_moving = [m for m in self._all_moving if bp.awake[m]]
+                self._awake_moving_columns = frames.columns_of(self._awake_moving)
+                if bp.awake.all():
+                    self.measured = None
+                else:
+                    self._awake.rebuild(bp.awake)
+                    self.measured = self._awake.measured
+        idx = self.measured
+        if idx is None:  # everything awake: the plain update
+            if not self._whole:
+                self._awake.use_whole()
+                self._whole = True
+            return None, self._measure_all(t, seg, segment_velocities, dt, mask, spin)
+        self._whole = False
+        plan = self._awake
+        cols = plan.columns
+        inputs = BatchInput(
+            SegmentBatch.of(seg, self.radii),
+            frames.column_rotation[cols],
+            frames.column_origin[cols],
+            None if mask is None else mask[:, layout.owner[cols]],
+            self.sensing_range,
+            float(dt),
+            ColumnBuffers.empty(self.K, len(cols)),
+        )
+        for batch in plan.batches:
+            batch.compute(inputs)
+        dist, s, P, Q, N = plan.gather(inputs.out)
+        d_dot = self._distance_rate(s, Q, N, segment_velocities, spin, idx)
+        active = dist <= self.sensing_range
+        if mask is not None:
+            active &= mask[:, idx]
+        return idx, PairGrid(dist, d_dot, s, P, Q, N, active, dist < 0.0, self.radii)
+
+    def _measure_all(
+        self,
+        t: float,
+        seg: np.ndarray,
+        segment_velocities: ArrayLike | None,
+        dt: float,
+        mask: np.ndarray | None,
+        spin: bool,
+    ) -> PairGrid:
+        """Every obstacle measured by its group's whole batch (the update without a broad
+        phase, frames already read)."""
         layout = self.layout
         inputs = BatchInput(
             SegmentBatch.of(seg, self.radii),
@@ -243,8 +446,10 @@ class DistanceEstimator:
         N: np.ndarray,
         segment_velocities: ArrayLike | None,
         spin: bool,
+        obstacles: np.ndarray | None = None,
     ) -> np.ndarray:
-        """(K, M) [m/s]: (robot point velocity - obstacle point velocity) . normal."""
+        """(K, M) [m/s]: (robot point velocity - obstacle point velocity) . normal (of the
+        ``obstacles`` only, (K, n), when given)."""
         rel = None
         if segment_velocities is not None:
             sv = np.asarray(segment_velocities, dtype=float)
@@ -253,9 +458,9 @@ class DistanceEstimator:
             v0 = sv[:, 0]
             rel = v0[:, None, :] + s[..., None] * (sv[:, 1] - v0)[:, None, :]
         if self.frames.moving:
-            vo = self.frames.point_velocity(Q, spin)
+            vo = self.frames.point_velocity(Q, spin, obstacles)
             rel = -vo if rel is None else rel - vo
-        return np.zeros((self.K, self.M)) if rel is None else dot(rel, N)
+        return np.zeros(s.shape) if rel is None else dot(rel, N)
 
     # ------------------------------------------------------------------ one-off queries
     def converge(
@@ -287,3 +492,43 @@ def _radii(robot_radii: ArrayLike, K: int) -> np.ndarray:
             f"DistanceEstimator: robot_radii must be finite and >= 0 [m], got {robot_radii!r}"
         )
     return radii
+
+
+_NO_OBSTACLES = np.zeros(0, dtype=np.int_)
+
+
+class AwakeGrid(NamedTuple):
+    """What :meth:`DistanceEstimator.update_awake` returns."""
+
+    measured: np.ndarray | None  # (n,) int the awake obstacles (None: all, grid dense)
+    grid: PairGrid  # their (K, n) pairs
+    fell_asleep: np.ndarray  # int, obstacles asleep since the last call (+inf, NaN)
+
+
+class _Grid(NamedTuple):
+    """The broad phase's per-obstacle results, kept between updates."""
+
+    distance: np.ndarray
+    segment_param: np.ndarray
+    robot_point: np.ndarray
+    obstacle_point: np.ndarray
+    normal: np.ndarray
+    d_dot: np.ndarray
+
+
+def _asleep_grid(K: int, M: int) -> _Grid:
+    """What asleep pairs report: distance +inf, witnesses, normals and rates NaN."""
+    return _Grid(
+        np.full((K, M), np.inf),
+        np.full((K, M), np.nan),
+        np.full((K, M, 3), np.nan),
+        np.full((K, M, 3), np.nan),
+        np.full((K, M, 3), np.nan),
+        np.full((K, M), np.nan),
+    )
+
+
+def _write_asleep(grid: _Grid, obstacles: np.ndarray) -> None:
+    grid.distance[:, obstacles] = np.inf
+    for a in grid[1:]:
+        a[:, obstacles] = np.nan

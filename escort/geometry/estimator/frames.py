@@ -56,29 +56,61 @@ class ObstacleFrames:
         self._time: float | None = None
         self._last: list[MovingFrame | None] = [None] * M
         self.spin = False
-        self._refresh_columns()
+        # The columns of each obstacle (a union has several), to refresh only those that move.
+        owner = self._owner
+        self._columns_of = [np.flatnonzero(owner == m) for m in range(M)]
+        self._moving_columns = self.columns_of(self.moving)
+        self._refresh_columns(None)
 
     def reset(self) -> None:
         """Read the moving obstacles' states again at the next :meth:`at`, whatever the time."""
         self._time = None
 
-    def _refresh_columns(self) -> None:
-        if self._trivial:
-            if self._identity:  # views: moving obstacles update them in place
-                self.column_rotation, self.column_origin = self.rotation, self.position
-            else:
-                self.column_rotation = self.rotation[self._owner]
-                self.column_origin = self.position[self._owner]
-            return
-        R = self.rotation[self._owner]
-        self.column_rotation = np.matmul(R, self._piece_rotation)
-        self.column_origin = self.position[self._owner] + matvec(R, self._piece_center)
+    def columns_of(self, obstacles: Sequence[int] | np.ndarray) -> np.ndarray:
+        """The columns (int array) of the given obstacles, in their order."""
+        if not len(obstacles):
+            return np.zeros(0, dtype=np.int_)
+        return np.concatenate([self._columns_of[m] for m in obstacles])
 
-    def at(self, t: float) -> bool:
-        """The obstacles' states at ``t`` [s]; returns :attr:`spin` (for the velocities)."""
-        if self._time != t:
+    def _refresh_columns(self, columns: np.ndarray | None) -> None:
+        """The world frames of ``columns`` (None: all) from their obstacles' frames."""
+        if self._trivial and self._identity:  # views: moving obstacles update them in place
+            self.column_rotation, self.column_origin = self.rotation, self.position
+            return
+        if columns is None:
+            owner = self._owner
+            R = self.rotation[owner]
+            if self._trivial:
+                self.column_rotation, self.column_origin = R, self.position[owner]
+            else:
+                self.column_rotation = np.matmul(R, self._piece_rotation)
+                self.column_origin = self.position[owner] + matvec(R, self._piece_center)
+            return
+        if not len(columns):
+            return
+        owner = self._owner[columns]
+        R = self.rotation[owner]
+        if self._trivial:
+            self.column_rotation[columns] = R
+            self.column_origin[columns] = self.position[owner]
+        else:
+            self.column_rotation[columns] = np.matmul(R, self._piece_rotation[columns])
+            self.column_origin[columns] = self.position[owner] + matvec(
+                R, self._piece_center[columns]
+            )
+
+    def at(
+        self, t: float, which: Sequence[int] | None = None, columns: np.ndarray | None = None
+    ) -> bool:
+        """The obstacles' states at ``t`` [s]; returns :attr:`spin` (for the velocities).
+
+        ``which``: the moving obstacles to read (the broad phase's awake ones; None: every
+        moving obstacle, once per new time), ``columns`` their columns
+        (:meth:`columns_of`). The others keep their last state.
+        """
+        if which is not None or self._time != t:
             last = self._last
-            for m in self.moving:
+            for m in self.moving if which is None else which:
                 st = self._obstacles[m].motion.state(t)
                 prev = last[m]
                 # Motions hand back the same array objects for what does not change (a
@@ -91,20 +123,29 @@ class ObstacleFrames:
                 if prev is None or st.omega is not prev.omega:
                     self.angular_velocity[m] = st.omega
                 last[m] = st
-            self._refresh_columns()
-            self._time = t
+            if which is None:
+                columns = self._moving_columns
+            elif columns is None:
+                columns = self.columns_of(which)
+            self._refresh_columns(columns)
+            self._time = t if which is None else None
             self.spin = bool(self.angular_velocity.any())
         return self.spin
 
-    def point_velocity(self, points: np.ndarray, spin: bool) -> np.ndarray:
+    def point_velocity(
+        self, points: np.ndarray, spin: bool, obstacles: np.ndarray | None = None
+    ) -> np.ndarray:
         """Velocities [m/s] of the obstacles' material points at world ``points`` (K, M, 3):
-        v + omega x (x - p), or v (M, 3) alone when nothing spins."""
+        v + omega x (x - p), or v (M, 3) alone when nothing spins; ``obstacles``: the
+        obstacles of the columns of ``points`` when not all (K, n, 3)."""
+        v, p, w = self.velocity, self.position, self.angular_velocity
+        if obstacles is not None:
+            v, p, w = v[obstacles], p[obstacles], w[obstacles]
         if not spin:
-            return self.velocity
-        r = points - self.position
-        w = self.angular_velocity
+            return v
+        r = points - p
         wxr = np.empty(r.shape)
         wxr[..., 0] = w[:, 1] * r[..., 2] - w[:, 2] * r[..., 1]
         wxr[..., 1] = w[:, 2] * r[..., 0] - w[:, 0] * r[..., 2]
         wxr[..., 2] = w[:, 0] * r[..., 1] - w[:, 1] * r[..., 0]
-        return self.velocity + wxr
+        return v + wxr

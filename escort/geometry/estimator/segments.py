@@ -23,6 +23,7 @@ class SegmentBatch(NamedTuple):
     start: np.ndarray  # (K, 3) [m] p0 (a view of endpoints)
     end: np.ndarray  # (K, 3) [m] p1 (a view of endpoints)
     axis: np.ndarray  # (K, 3) [m] u = p1 - p0
+    axis_start: np.ndarray  # (2K, 3) [m] u, then p0 (one product with an obstacle axis for both)
     axis_len2: np.ndarray  # (K,) [m^2] |u|^2 + 1e-300 (a safe divisor)
     axis_dot_start: np.ndarray  # (K,) [m^2] u . p0
     inv_len2: np.ndarray  # (K,) [1/m^2] 1 / |u|^2, 0 for a zero-length segment (a point)
@@ -35,7 +36,10 @@ class SegmentBatch(NamedTuple):
         endpoints = segments.transpose(1, 0, 2).reshape(2 * K, 3)
         start = endpoints[:K]
         end = endpoints[K:]
-        axis = end - start
+        axis_start = np.empty((2 * K, 3))
+        axis = axis_start[:K]
+        np.subtract(end, start, out=axis)
+        axis_start[K:] = start
         len2 = dot(axis, axis)
         axis_len2 = len2 + 1e-300
         return cls(
@@ -44,6 +48,7 @@ class SegmentBatch(NamedTuple):
             start,
             end,
             axis,
+            axis_start,
             axis_len2,
             dot(axis, start),
             np.where(len2 > 1e-24, 1.0 / axis_len2, 0.0),
