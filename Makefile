@@ -46,6 +46,7 @@ bench: $(VENV)/.base-installed
 	$(BIN)/python benchmarks/step_bench.py
 	$(BIN)/python benchmarks/qp_bench.py
 	$(BIN)/python benchmarks/law_bench.py
+	$(BIN)/python benchmarks/growth_bench.py
 
 # The benchmark campaign of docs/safety.md: 1000 feasible scenes of 5 s, seed 3, on every
 # core (hours on two cores; rerun to resume). Its page: runs/campaign-feasible-3/report.html

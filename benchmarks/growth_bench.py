@@ -347,7 +347,7 @@ def _figure(rows: list[dict], path: str, steps: int) -> None:
                     label=f"{names[setting]}, {which} only",
                 )
     for ax, title in zip(axes, ("median", "p99"), strict=True):
-        ax.set_xlabel("extra obstacles N (mixed: half far beyond the sensing range, half near)")
+        ax.set_xlabel("extra obstacles N (mixed: half far, half near)")
         ax.set_ylabel(f"control step, {title} [µs]")
         ax.set_ylim(bottom=0.0)
         ax.grid(True, alpha=0.3)

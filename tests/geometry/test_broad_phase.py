@@ -126,7 +126,7 @@ def _scene(rng: np.random.Generator) -> list[Obstacle]:
 
 
 def _run(seed: int, closed_form, steps: int = 2500, dt: float = 1e-3):
-    """Both estimators along one trajectory: yields (t, on, off, estimator on)."""
+    """Both estimators along one trajectory: yields (t, segments, on, off, estimator on)."""
     rng = np.random.default_rng(seed)
     obstacles = _scene(rng)
     phase = rng.uniform(0, 6, 4)
@@ -136,7 +136,7 @@ def _run(seed: int, closed_form, steps: int = 2500, dt: float = 1e-3):
     for k in range(steps):
         t = k * dt
         seg, vel = _robot(t, phase)
-        yield t, on.update(t, seg, vel, dt), off.update(t, seg, vel, dt), on
+        yield t, seg, on.update(t, seg, vel, dt), off.update(t, seg, vel, dt), on
 
 
 def _closed_columns(est: DistanceEstimator) -> np.ndarray:
@@ -148,7 +148,7 @@ def _closed_columns(est: DistanceEstimator) -> np.ndarray:
 def test_closed_form_pairs_within_range_are_the_same_bits(closed_form, seed):
     slept = woke = 0
     was = None
-    for _, a, b, est in _run(seed, closed_form):
+    for _, _seg, a, b, est in _run(seed, closed_form):
         np.testing.assert_array_equal(a.active, b.active)
         closed = _closed_columns(est)
         act = b.active[:, closed]
@@ -173,14 +173,13 @@ def test_descent_pairs_agree_where_the_descent_has_converged(seed):
     exact = None
     converged = 0
     gap = error = 0.0
-    for t, a, b, est in _run(seed, False, steps=2500):
+    for t, seg, a, b, est in _run(seed, False, steps=2500):
         np.testing.assert_array_equal(a.active, b.active)
         act = b.active
         if not act.any():
             continue
         if exact is None:
             exact = ExactDistance(est.obstacles, gjk_tolerance=1e-11)
-        seg = est.broad_phase._previous  # this update's segments
         e = exact.distances(t, seg, est.radii).distance
         ok = act & (e > 0.0)  # separated (in penetration the descent's depth is first order)
         off_err = np.abs(b.distance - e)
@@ -195,7 +194,7 @@ def test_descent_pairs_agree_where_the_descent_has_converged(seed):
 
 
 def test_asleep_obstacles_are_far_and_reported_as_not_measured():
-    for _, a, _b, est in _run(3, True, steps=1500):
+    for _, _seg, a, _b, est in _run(3, True, steps=1500):
         bp = est.broad_phase
         asleep = np.flatnonzero(~bp.awake)
         for m in asleep:
@@ -212,9 +211,8 @@ def test_the_sleep_is_conservative_every_asleep_obstacle_is_beyond_the_wake_dist
     independently) exceeds the wake distance: the odometer and speed bounds never let one
     sleep through its approach."""
     checked = 0
-    for t, _a, _b, est in _run(4, True, steps=2500):
+    for t, seg, _a, _b, est in _run(4, True, steps=2500):
         bp = est.broad_phase
-        seg = est.broad_phase._previous
         for i, m in enumerate(bp.sleepers):
             if bp.awake[m]:
                 continue

@@ -44,7 +44,8 @@ __all__ = ["SLEEP_HYSTERESIS", "BroadPhase"]
 #: switch at every update).
 SLEEP_HYSTERESIS = 0.25
 #: Updates between two checks of whether an awake obstacle may sleep.
-CHECK_INTERVAL = 16
+CHECK_INTERVAL = 50
+_NONE = np.zeros(0, dtype=np.int_)
 
 
 class BroadPhase:
@@ -103,6 +104,8 @@ class BroadPhase:
         self.next_check = np.full(S, -np.inf)
         self._next_check = -math.inf
         self.odometer = np.zeros(self.K)
+        self._odometer_max = 0.0  # [m] a bound on the largest odometer
+        self._asleep = 0  # how many sleepers sleep
         self._previous: np.ndarray | None = None
         self._t: float | None = None
 
@@ -114,23 +117,30 @@ class BroadPhase:
         if self._t is not None and t < self._t:
             self.reset()
         self._t = t
+        if not self._asleep:  # only the odometers' advance from a sleep on counts
+            self._previous = None
+            if t < self._next_check:
+                return _NONE
+            return np.flatnonzero(self.next_check <= t)
         prev = self._previous
         if prev is None:
             self._previous = segments.copy()
         else:
             step = segments - prev
-            self.odometer += np.sqrt(dot(step, step).max(axis=1))
+            d2 = dot(step, step)  # (K, 2): both end points
+            self.odometer += np.sqrt(np.maximum(d2[:, 0], d2[:, 1]))
+            self._odometer_max += math.sqrt(float(d2.max()))  # >= every capsule's
             prev[...] = segments
         if not len(self.sleepers):
             return self.sleepers
         # With the largest odometer first (cheap, conservative), then capsule by capsule:
         # asleep and due when min_k budget_k - odometer_k <= speed (t - t_sleep).
-        maybe = self.deadline - self.speed * t <= self.odometer.max()
+        maybe = self.deadline <= self.speed * t + self._odometer_max
         if t >= self._next_check:
             maybe |= self.next_check <= t
+        if not maybe.any():
+            return _NONE
         checked = np.flatnonzero(maybe)
-        if not len(checked):
-            return checked
         asleep = self.next_check[checked] == np.inf
         if asleep.any():
             c = checked[asleep]
@@ -177,4 +187,7 @@ class BroadPhase:
         self.t_sleep[checked] = t
         self.next_check[checked] = np.where(sleep, np.inf, t + CHECK_INTERVAL * dt * (1 - 1e-9))
         self._next_check = float(self.next_check.min())
+        self._asleep = int(np.count_nonzero(~self.awake[self.sleepers]))
+        if self._asleep and self._previous is None:  # the odometers run from here
+            self._previous = segments.copy()
         return m[wake & ~was], m[sleep & was]

@@ -36,13 +36,13 @@ def fallback_normal(u_robot: np.ndarray, u_obs: np.ndarray) -> np.ndarray:
     return np.where(ok[..., None], c / np.sqrt(np.where(ok, n2, 1.0))[..., None], _EZ)
 
 
-def outer_dot(x: np.ndarray, yT: np.ndarray) -> np.ndarray:
-    """(N, M): the dot products of the rows of ``x`` (N, 3) with the columns of ``yT`` (3, M),
-    element by element: unlike a matrix product (BLAS, whose rounding depends on the
-    matrices' sizes), each entry is the same whatever the other rows and columns, so a
-    batch measured on a subset of its columns (the broad phase's awake ones) gets the same
-    bits as measured whole."""
-    return x[:, 0:1] * yT[0] + x[:, 1:2] * yT[1] + x[:, 2:3] * yT[2]
+def outer_dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(N, M): the dot products of the rows of ``x`` (N, 3) with the rows of ``y`` (M, 3),
+    each computed on its own (a broadcast ``vecdot``): unlike a matrix product (BLAS, whose
+    rounding depends on the matrices' sizes), each entry is the same whatever the other rows,
+    so a batch measured on a subset of its columns (the broad phase's awake ones) gets the
+    same bits as measured whole (tests/geometry/test_broad_phase.py holds it)."""
+    return dot(x[:, None, :], y[None, :, :])
 
 
 class CapsuleBatch(Batch):
@@ -77,19 +77,17 @@ class CapsuleBatch(Batch):
                 v,
                 dot(v, v)[None, :] + 1e-300,
                 dot(v, b0)[None, :],
-                b0.T.copy(),
-                v.T.copy(),
             )
         return self._world
 
     def compute(self, inputs: BatchInput) -> None:
-        b0, v, ee, vb0, b0T, vT = self._world_axes(inputs)
+        b0, v, ee, vb0 = self._world_axes(inputs)
         seg = inputs.segments
         a0, u = seg.start, seg.axis
         K = seg.n_segments
-        ua = outer_dot(seg.axis_start, vT)  # (2K, Mc): d1 . d2, then a0 . d2
+        ua = outer_dot(seg.axis_start, v)  # (2K, Mc): d1 . d2, then a0 . d2
         bb = ua[:K]
-        c = seg.axis_dot_start[:, None] - outer_dot(u, b0T)  # d1 . (a0 - b0)
+        c = seg.axis_dot_start[:, None] - outer_dot(u, b0)  # d1 . (a0 - b0)
         f = ua[K:] - vb0  # d2 . (a0 - b0)
         aa = seg.axis_len2[:, None]
         s = np.minimum(np.maximum((bb * f - c * ee) / (aa * ee - bb * bb + 1e-300), 0.0), 1.0)
