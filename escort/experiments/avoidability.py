@@ -10,12 +10,14 @@ contact, knowing the obstacles' and the leader's whole future (which no controll
    the follower's state and the leader's capsules at every step; the start of the escape is
    the step at which the pair that touched last entered the sensing range (the first moment
    a controller with that sensing could react to it), or ``lead`` seconds before contact;
-2. from the follower's state there, an *escape* is searched: joint accelerations, piecewise
-   linear over ``knot_s`` knots, that maximize the smallest exact clearance s to every
-   obstacle and leader capsule over the horizon (to ``after`` seconds past the contact),
-   subject at every ``dt`` of the horizon to the torque limits |M ddq + C dq + G| <= tau_max
-   (the plant's), the rated joint speeds |dq| <= v_max and the joint limits; tracking is
-   ignored. SciPy's SLSQP on the epigraph form (maximize s subject to clearance_k >= s),
+2. from the follower's state there, an *escape* is searched: joint accelerations, the run's
+   own plus a correction piecewise linear over knots every ``knot_s`` seconds (so that the
+   search starts from what the controller did), that maximize the smallest exact clearance
+   s to every obstacle and leader capsule over the horizon (to ``after`` seconds past the
+   contact), subject at every ``dt`` of the horizon to the torque limits
+   |M ddq + C dq + G| <= tau_max (the plant's), the rated joint speeds |dq| <= v_max and
+   the joint limits; tracking is ignored. SciPy's SLSQP on the epigraph form (maximize s
+   subject to clearance_k >= s),
    with finite-difference Jacobians over one rollout per perturbed knot, from two starts
    (the run's own accelerations, and braking to rest);
 3. the best escape is replayed at the control rate (1 ms), and its clearance and limit use
@@ -126,14 +128,19 @@ def _sensed_body(sim: Simulation, judge_row: int) -> int | None:
 
 @dataclass
 class Escape:
-    """The oracle's answer for one run (module docstring). Clearances [m]; ``torque_use``
-    and ``speed_use`` the largest |tau| / tau_max and |dq| / v_max on the replay."""
+    """The oracle's answer for one run (module docstring). Clearances [m]: the run's smallest
+    (``run_min_clearance``), the run as the search integrates it up to the contact
+    (``start_clearance``, the correction zero: how faithfully the search starts from the
+    controller's motion), the
+    best escape's in the search and on its replay; ``torque_use`` and ``speed_use`` the
+    largest |tau| / tau_max and |dq| / v_max on the replay."""
 
     scene: str
     touched: bool
     t_hit: float | None = None
     t_start: float | None = None
     run_min_clearance: float | None = None
+    start_clearance: float | None = None
     escape_clearance: float | None = None
     replay_clearance: float | None = None
     torque_use: float | None = None
@@ -190,10 +197,27 @@ class EscapeProblem:
             lowest = min(lowest, float(d))
         return lowest
 
-    def accelerations(self, x: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """(T, nq) joint accelerations [rad/s^2] at ``times`` [s] from the start."""
+    def accelerations(self, x: np.ndarray, times: np.ndarray, dt: float) -> np.ndarray:
+        """(T, nq) joint accelerations [rad/s^2] over the steps of ``dt`` [s] starting at
+        ``times`` [s] from the start: the run's own, averaged over each step
+        (:meth:`own_accelerations`), plus the knots' piecewise-linear correction ``x``, so
+        that x = 0 is the run itself (up to the integrator)."""
         knots = x.reshape(len(self.knot_times), self.nq)
-        return np.stack([np.interp(times, self.knot_times, knots[:, j]) for j in range(self.nq)], 1)
+        correction = np.stack(
+            [np.interp(times, self.knot_times, knots[:, j]) for j in range(self.nq)], 1
+        )
+        return self.own_accelerations(times, dt) + correction
+
+    def own_accelerations(self, times: np.ndarray, dt: float) -> np.ndarray:
+        """(T, nq) the run's mean joint accelerations [rad/s^2] over [t, t + dt) for
+        ``times`` t [s] from the start: its velocity change over that time over dt (zero
+        after the trace, which ends at the contact)."""
+        dq = self.trace.dq
+        sim_dt = self.sim.dt
+        last = len(dq) - 1
+        k = np.minimum(self.k0 + np.rint(times / sim_dt).astype(int), last)
+        k_end = np.minimum(self.k0 + np.rint((times + dt) / sim_dt).astype(int), last)
+        return (dq[k_end] - dq[k]) / dt
 
     def rollout(self, x: np.ndarray, dt: float | None = None) -> tuple[np.ndarray, ...]:
         """(clearance, torque use, speed use, limit margin) (T,) along the motion of knot
@@ -204,7 +228,7 @@ class EscapeProblem:
             return self._cache[1]
         steps = round(self.horizon / dt)
         times = dt * np.arange(steps)
-        ddq = self.accelerations(x, times)
+        ddq = self.accelerations(x, times, dt)
         q, dq = self.trace.q[self.k0].copy(), self.trace.dq[self.k0].copy()
         clear, torque, speed, margin = (np.empty(steps) for _ in range(4))
         leader = self.trace.leader_capsules
@@ -252,16 +276,11 @@ class EscapeProblem:
         return round(self.horizon / self.dt)
 
     def starts(self) -> list[np.ndarray]:
-        """Initial knot values: the run's own accelerations (as far as the trace goes) and
-        braking to rest over the horizon."""
-        dq = self.trace.dq
-        sim_dt = self.sim.dt
-        own = []
-        for t in self.knot_times:
-            k = min(self.k0 + round(t / sim_dt), len(dq) - 2)
-            own.append((dq[k + 1] - dq[k]) / sim_dt)
-        brake = np.tile(-dq[self.k0] / max(self.horizon, 1e-9), (len(self.knot_times), 1))
-        return [np.array(own).ravel(), brake.ravel()]
+        """Initial corrections: none (the run itself), and braking to rest over the
+        horizon instead of the run's accelerations."""
+        own = self.own_accelerations(self.knot_times, self.dt)
+        brake = -self.trace.dq[self.k0] / max(self.horizon, 1e-9) - own
+        return [np.zeros(own.size), brake.ravel()]
 
     def solve(self, iterations: int = 60) -> tuple[np.ndarray, float]:
         """(best knot values, their rollout clearance) over the starts."""
@@ -296,7 +315,7 @@ def escape_verdict(
     lead: float | None = None,
     after: float = 0.3,
     knot_s: float = 0.05,
-    dt: float = 0.01,
+    dt: float = 0.005,
     iterations: int = 30,
 ) -> Escape:
     """The oracle for the scenario file ``path`` (module docstring): the escape starts when
@@ -320,7 +339,7 @@ def escape_of(
     lead: float | None = None,
     after: float = 0.3,
     knot_s: float = 0.05,
-    dt: float = 0.01,
+    dt: float = 0.005,
     iterations: int = 30,
 ) -> Escape:
     """:func:`escape_verdict` for a loaded ``scenario`` (reported as ``name``)."""
@@ -337,6 +356,8 @@ def escape_of(
     horizon = min((trace.k_hit - k0) * sim.dt + after, (sim.n_steps - 1 - k0) * sim.dt)
     knots = max(2, round(horizon / knot_s) + 1)
     problem = EscapeProblem(fresh, trace, k0, horizon, knots, dt)
+    until_hit = max(1, round((trace.k_hit - k0) * sim.dt / dt))
+    start = float(problem.rollout(np.zeros(problem.nq * knots))[0][:until_hit].min())
     x, s = problem.solve(iterations)
     clear, torque, speed, margin = problem.rollout(x, dt=sim.dt)
     admissible = (
@@ -352,6 +373,7 @@ def escape_of(
         t_hit=trace.k_hit * sim.dt,
         t_start=k0 * sim.dt,
         run_min_clearance=trace.min_clearance,
+        start_clearance=start,
         escape_clearance=s,
         replay_clearance=replay,
         torque_use=float(torque.max()),
