@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -46,11 +47,12 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize
 
+from escort.errors import EscortError, ScenarioError
 from escort.sensing.judge import place_capsule
 from escort.sim.loop import Simulation
 from escort.sim.scenario import Scenario, load_scenario
 
-__all__ = ["Escape", "EscapeProblem", "Trace", "escape_of", "escape_verdict", "trace_to_contact"]
+__all__ = ["Escape", "EscapeProblem", "Trace", "escape_of", "trace_to_contact"]
 
 #: A torque or speed limit counts as respected within this fraction of it, a joint limit
 #: within :data:`ANGLE_TOLERANCE` [rad] (the optimizer stops on its constraints' boundary).
@@ -79,7 +81,7 @@ def trace_to_contact(sim: Simulation) -> Trace:
     """Run ``sim`` to its first contact (or its end), keeping what an escape needs."""
     world = sim.world
     if world is None:
-        raise ValueError("the scenario has no obstacles: nothing to escape")
+        raise ScenarioError(f"{sim.scenario.path}: no obstacles, so nothing to escape")
     stride = world.n_columns + 1
     qs, dqs, leader = [], [], []
     within: dict[int, int] = {}  # pair key -> the step it (last) entered the sensing range
@@ -309,29 +311,6 @@ class EscapeProblem:
         return best_x, best_s
 
 
-def escape_verdict(
-    path: str,
-    *,
-    lead: float | None = None,
-    after: float = 0.3,
-    knot_s: float = 0.05,
-    dt: float = 0.005,
-    iterations: int = 30,
-) -> Escape:
-    """The oracle for the scenario file ``path`` (module docstring): the escape starts when
-    the touching pair entered the sensing range, or ``lead`` [s] before the contact; knots
-    every ``knot_s`` [s], constraints every ``dt`` [s], ``iterations`` of SLSQP per start."""
-    return escape_of(
-        load_scenario(path),
-        path,
-        lead=lead,
-        after=after,
-        knot_s=knot_s,
-        dt=dt,
-        iterations=iterations,
-    )
-
-
 def escape_of(
     scenario: Scenario,
     name: str,
@@ -342,7 +321,10 @@ def escape_of(
     dt: float = 0.005,
     iterations: int = 30,
 ) -> Escape:
-    """:func:`escape_verdict` for a loaded ``scenario`` (reported as ``name``)."""
+    """The oracle for a loaded ``scenario``, reported as ``name`` (module docstring): the
+    escape starts when the touching pair entered the sensing range, or ``lead`` [s] before
+    the contact; knots every ``knot_s`` [s], constraints every ``dt`` [s], ``iterations`` of
+    SLSQP per start, the horizon ``after`` [s] past the contact."""
     path = name
     sim = Simulation(scenario)
     trace = trace_to_contact(sim)
@@ -390,7 +372,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=30, help="SLSQP iterations per start")
     args = parser.parse_args(argv)
     for scene in args.scenes:
-        answer = escape_verdict(scene, lead=args.lead, after=args.after, iterations=args.iterations)
+        try:
+            answer = escape_of(
+                load_scenario(scene),
+                scene,
+                lead=args.lead,
+                after=args.after,
+                iterations=args.iterations,
+            )
+        except EscortError as exc:
+            print(f"escort: {exc}", file=sys.stderr)
+            return 2
         print(json.dumps(asdict(answer)), flush=True)
     return 0
 

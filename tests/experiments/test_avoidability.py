@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from escort.experiments.avoidability import EscapeProblem, escape_of, trace_to_contact
+from escort.experiments.avoidability import EscapeProblem, escape_of, main, trace_to_contact
 from escort.sim.loop import Simulation
 from escort.sim.scenario import load_scenario
 
@@ -97,3 +97,10 @@ def test_the_rollout_follows_its_accelerations():
     expected = np.max(np.abs(trace.dq[trace.k_entry] + 0.2) / problem.v_max)
     assert faster[-1] == pytest.approx(expected, rel=1e-9)
     assert (margin > 0).all()
+
+
+def test_the_command_names_what_it_cannot_use(capsys):
+    assert main(["/nonexistent/scene.toml"]) == 2
+    assert "/nonexistent/scene.toml: no such scenario file" in capsys.readouterr().err
+    assert main(["7.1-no-obstacles"]) == 2
+    assert "7.1-no-obstacles.toml: no obstacles" in capsys.readouterr().err
