@@ -23,7 +23,7 @@ import numpy as np
 
 from escort.geometry.base import Shape
 from escort.geometry.estimator.batch import Batch
-from escort.geometry.estimator.columns import ColumnBuffers, ColumnLayout
+from escort.geometry.estimator.columns import ColumnBuffers, ColumnLayout, closest_pieces
 from escort.geometry.estimator.descent_batch import DescentBatch
 
 __all__ = ["AwakeColumns"]
@@ -102,14 +102,7 @@ class AwakeColumns:
         in the order of :attr:`measured`."""
         if self.identity:
             return out
-        f = self._first
-        res = ColumnBuffers(*(a[:, f] for a in out))
-        rows = np.arange(out.distance.shape[0])
-        for i, js in self._unions.items():
-            j = js[np.argmin(out.distance[:, js], axis=1)]
-            for v, w in zip(res, out, strict=True):
-                v[:, i] = w[rows, j]
-        return res
+        return closest_pieces(out, self._first, self._unions)
 
     def _subset(self, g: int, sel: np.ndarray) -> Batch:
         """Group ``g``'s batch of its columns ``sel``, made current (kept per subset)."""

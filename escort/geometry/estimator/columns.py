@@ -138,20 +138,21 @@ class ColumnLayout:
         """Per-column results as per-obstacle ones: a union keeps its closest piece."""
         if self.identity:
             return columns
-        f = self._first
-        out = ColumnBuffers(
-            columns.distance[:, f],
-            columns.segment_param[:, f],
-            columns.robot_point[:, f],
-            columns.obstacle_point[:, f],
-            columns.normal[:, f],
-        )
-        rows = np.arange(columns.distance.shape[0])
-        for m, js in self._unions.items():
-            j = js[np.argmin(columns.distance[:, js], axis=1)]
-            for v, w in zip(out, columns, strict=True):
-                v[:, m] = w[rows, j]
-        return out
+        return closest_pieces(columns, self._first, self._unions)
+
+
+def closest_pieces(
+    columns: ColumnBuffers, first: np.ndarray, unions: dict[int, np.ndarray]
+) -> ColumnBuffers:
+    """Per-column results as per-obstacle ones: obstacle m reads its column ``first[m]``,
+    and a union (``unions[m]``: its columns) the one of its pieces closest to each row."""
+    out = ColumnBuffers(*(a[:, first] for a in columns))
+    rows = np.arange(columns.distance.shape[0])
+    for m, js in unions.items():
+        j = js[np.argmin(columns.distance[:, js], axis=1)]
+        for v, w in zip(out, columns, strict=True):
+            v[:, m] = w[rows, j]
+    return out
 
 
 def _piece_frame(piece: Shape) -> tuple[np.ndarray, np.ndarray]:
