@@ -58,6 +58,7 @@ v_c = v_O + omega x c (the classical acceleration; checked against
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -69,7 +70,7 @@ from escort.geometry.shapes import Capsule, Sphere
 from escort.robots.model import Kinematics, Robot
 from escort.sensing.coal_pairs import SELF_KEY, SELF_OTHER_SIDE
 from escort.sensing.contacts import Contacts
-from escort.spatial import cross
+from escort.spatial import MovingFrame, cross
 
 __all__ = [
     "KIND_LEADER",
@@ -275,6 +276,7 @@ class CollisionBarriers:
                 self._axis_obstacles.append((j, o.shape.radius, ends))
         self._support = robot.capsule_support.T.astype(float)  # (nq, K)
         self._JdJ = np.empty((12, self.nq))  # [J; dJ] of the follower this step
+        self._states: tuple[float, dict[int, MovingFrame]] = (math.nan, {})
 
     def rows(
         self, t: float, kin: Kinematics, contacts: Contacts, leader: LeaderMotion | None = None
@@ -372,6 +374,16 @@ class CollisionBarriers:
         bias = (dual * VA[6:].T).sum(axis=1) + (n * cross(w, v_c)).sum(axis=1)
         return row, bias, (c, v_c, w)
 
+    def _state(self, t: float, j: int) -> MovingFrame:
+        """Obstacle j's state at ``t``, evaluated once per time (both the witnesses'
+        accelerations and their sliding read it)."""
+        if self._states[0] != t:
+            self._states = (t, {})
+        states = self._states[1]
+        if j not in states:
+            states[j] = self.obstacles[j].state(t)
+        return states[j]
+
     def _other_normal_accelerations(
         self,
         t: float,
@@ -391,7 +403,7 @@ class CollisionBarriers:
             rows = (moving & (column == j)).nonzero()[0]
             if not len(rows):
                 continue
-            state = self.obstacles[j].state(t)
+            state = self._state(t, j)
             w, dw = state.omega, state.domega
             if np.count_nonzero(w) or np.count_nonzero(dw):  # a + dw x r + w x (w x r)
                 r = other[rows] - state.x
@@ -445,7 +457,7 @@ class CollisionBarriers:
             rows = hit.nonzero()[0]
             if not len(rows):
                 continue
-            state = self.obstacles[j].state(t)
+            state = self._state(t, j)
             c = other[rows] - radius * n[rows]
             c2[rows] = c
             v2[rows] = state.v + cross(state.omega, c - state.x)
