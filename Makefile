@@ -40,14 +40,14 @@ reproduce: $(VENV)/.base-installed
 clear-view: $(VENV)/.base-installed
 	$(BIN)/python -m escort.experiments.clear_view --out runs/clear-view
 
+# Measures the step on the reference and the compiled path (step, stages, judge, estimator,
+# growth, cold start) and writes the generated section of docs/performance.md; then the
+# robot, QP and law benchmarks, whose tables the hand-written sections quote.
 bench: $(VENV)/.base-installed
+	$(BIN)/python benchmarks/performance_report.py --doc docs/performance.md
 	$(BIN)/python benchmarks/robot_bench.py
-	$(BIN)/python benchmarks/distance_bench.py
-	$(BIN)/python benchmarks/step_bench.py
 	$(BIN)/python benchmarks/qp_bench.py
 	$(BIN)/python benchmarks/law_bench.py
-	$(BIN)/python benchmarks/judge_bench.py
-	$(BIN)/python benchmarks/growth_bench.py
 
 # The benchmark campaign of docs/safety.md: 1000 feasible scenes of 5 s, seed 3, on every
 # core (hours on two cores; rerun to resume). Its page: runs/campaign-feasible-3/report.html
