@@ -10,74 +10,33 @@ quantities near zero are held to 1e-10 absolute).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from agreement import disagreements
 
 from escort import compiled
-from escort.sim.loop import Simulation, Step
+from escort.experiments.compare import with_method
+from escort.sim.loop import Simulation
 from escort.sim.scenario import load_scenario, shipped_scenarios
 
-TOL = 1e-10
 SCENARIOS = sorted(shipped_scenarios())
+#: scenes run with the barrier QP too: whole robot with leader links and self pairs, the tool
+#: sphere in a room, and a Panda follower
+BARRIER_SCENES = [
+    "7.5-moving-spheres-elbow-up",
+    "7.2-room-distance",
+    "panda-escape-at-rated-speed",
+]
 
 
-def numeric_leaves(value: object, path: str = "step") -> Iterator[tuple[str, np.ndarray]]:
-    """Every number in a step's output, by its attribute path (callables are skipped)."""
-    if value is None or (callable(value) and not isinstance(value, np.ndarray)):
-        return
-    if isinstance(value, np.ndarray):
-        if value.dtype.kind in "fiub":
-            yield path, np.asarray(value, dtype=float)
-        return
-    if isinstance(value, bool | int | float | np.number):
-        yield path, np.asarray(float(value))
-        return
-    if isinstance(value, tuple) and hasattr(value, "_fields"):  # NamedTuple
-        for name in value._fields:
-            yield from numeric_leaves(getattr(value, name), f"{path}.{name}")
-        return
-    if isinstance(value, list | tuple):
-        for i, item in enumerate(value):
-            yield from numeric_leaves(item, f"{path}[{i}]")
-        return
-    if hasattr(value, "__dict__") or hasattr(value, "__slots__"):
-        names = list(getattr(value, "__dict__", {})) or list(getattr(value, "__slots__", ()))
-        for name in names:
-            if not name.startswith("_"):
-                yield from numeric_leaves(getattr(value, name, None), f"{path}.{name}")
-
-
-def disagreements(fast: Step, reference: Step) -> list[str]:
-    """The outputs where the two steps differ by more than :data:`TOL` (relative)."""
-    out = []
-    ref_leaves = dict(numeric_leaves(reference))
-    fast_leaves = dict(numeric_leaves(fast))
-    if ref_leaves.keys() != fast_leaves.keys():
-        out.append(f"different outputs: {sorted(ref_leaves.keys() ^ fast_leaves.keys())}")
-    for key in ref_leaves.keys() & fast_leaves.keys():
-        a, b = ref_leaves[key], fast_leaves[key]
-        if a.shape != b.shape:
-            out.append(f"{key}: shape {b.shape} != {a.shape}")
-            continue
-        finite = np.isfinite(a)
-        if not np.array_equal(finite, np.isfinite(b)) or not np.array_equal(
-            a[~finite], b[~finite], equal_nan=True
-        ):
-            out.append(f"{key}: non-finite entries differ")
-            continue
-        if not finite.any():
-            continue
-        scale = max(1.0, float(np.max(np.abs(a[finite]))))
-        err = float(np.max(np.abs(a[finite] - b[finite])))
-        if err > TOL * scale:
-            out.append(f"{key}: {err:.3g} > {TOL:g} x {scale:.3g}")
-    return sorted(out)
-
-
-def _twins(name: str) -> tuple[Simulation, Simulation]:
-    scenario = load_scenario(name).with_overrides(duration=0.06)
+def _twins(name: str, method: str = "field") -> tuple[Simulation, Simulation]:
+    scenario = load_scenario(name)
+    if method != "field":
+        changed = with_method(scenario, method)
+        assert not isinstance(changed, str), changed
+        scenario = changed
+    scenario = scenario.with_overrides(duration=0.06)
     fast = Simulation(scenario)
     with compiled.reference_path():
         reference = Simulation(scenario)
@@ -112,9 +71,13 @@ def test_a_difference_is_found() -> None:
     assert [d.split(":")[0] for d in disagreements(b, a)] == ["step.tau"]
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
-def test_both_paths_compute_the_same_step(name: str) -> None:
-    fast, reference = _twins(name)
+@pytest.mark.parametrize(
+    ("name", "method"),
+    [(name, "field") for name in SCENARIOS]
+    + [(name, method) for name in BARRIER_SCENES for method in ("cbf_qp", "velocity_damper")],
+)
+def test_both_paths_compute_the_same_step(name: str, method: str) -> None:
+    fast, reference = _twins(name, method)
     rng = np.random.default_rng(13)
     q0 = {
         key: getattr(reference, key).copy()

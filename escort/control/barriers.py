@@ -64,6 +64,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
+from escort.control import barrier_kernels
 from escort.errors import ControlError
 from escort.geometry import Obstacle
 from escort.geometry.shapes import Capsule, Sphere
@@ -153,12 +155,10 @@ def point_accelerations(
     return a_o + cross(dw, c) + cross(w, v_c)
 
 
-#: Below this 1 - (u_1^T u_2)^2 two sliding axes count as parallel: their closest points are
-#: not unique, and neither witness is taken to slide.
-PARALLEL = 1e-9
-
-#: A witness closer than this [m] to its segment's end is at the end (it does not slide).
-AT_END = 1e-9
+#: Below PARALLEL, 1 - (u_1^T u_2)^2, two sliding axes count as parallel: their closest
+#: points are not unique, and neither witness is taken to slide. A witness closer than
+#: AT_END [m] to its segment's end is at the end (it does not slide). Both paths share them.
+PARALLEL, AT_END = barrier_kernels.PARALLEL, barrier_kernels.AT_END
 
 
 def axis_witness(segments: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -274,8 +274,20 @@ class CollisionBarriers:
             elif isinstance(o.shape, Capsule):
                 ends = np.stack([o.shape.p0, o.shape.p1]).astype(float)
                 self._axis_obstacles.append((j, o.shape.radius, ends))
-        self._support = robot.capsule_support.T.astype(float)  # (nq, K)
+        self._support = np.ascontiguousarray(robot.capsule_support.T, dtype=float)  # (nq, K)
+        # the same per column, for barrier_kernels.other_body_terms
+        self._ob_axis = np.zeros(self.M, dtype=bool)
+        self._ob_radius = np.zeros(self.M)
+        self._ob_ends = np.zeros((self.M, 2, 3))
+        for j, radius, ends in self._axis_obstacles:
+            self._ob_axis[j], self._ob_radius[j], self._ob_ends[j] = True, radius, ends
+        self._ob_moving = np.ascontiguousarray(self._moves[: self.M])
+        self._ob_R = np.zeros((self.M, 3, 3))
+        self._ob_state = np.zeros((self.M, 5, 3))  # [x, v, omega, a, domega] this step
+        self._read_state = self._ob_moving | (self._ob_axis & self.witness_sliding)
+        self._no_leader = (np.zeros((6, 0)), np.zeros((6, 0)), np.zeros((0, 2, 3)), np.zeros(0))
         self._JdJ = np.empty((12, self.nq))  # [J; dJ] of the follower this step
+        self._fast = compiled.active()  # the rows' arithmetic in barrier_kernels
         self._states: tuple[float, dict[int, MovingFrame]] = (math.nan, {})
 
     def rows(
@@ -293,9 +305,18 @@ class CollisionBarriers:
         n_self = np.count_nonzero(is_self)
         on_leader = column >= self.M
         moving = self._moves[column]
+        self_pairs = None
         if n_self:
             moving &= ~is_self
             on_leader &= ~is_self
+            # a self pair's two sides are one barrier: rows and biases summed (module docstring)
+            side_b = key >= SELF_KEY + SELF_OTHER_SIDE
+            keep = (~side_b).nonzero()[0]
+            b_side = side_b.nonzero()[0]
+            kept_keys = key[keep]
+            order = np.argsort(kept_keys)
+            partner = order[np.searchsorted(kept_keys, key[b_side] - SELF_OTHER_SIDE, sorter=order)]
+            self_pairs = (keep[partner], b_side)  # (a side, b side) contact indices
         leader_motion = None
         if np.count_nonzero(on_leader):
             if leader is None or self.leader is None:
@@ -305,31 +326,26 @@ class CollisionBarriers:
                 self.leader, self.leader_data, leader.kin.q, leader.kin.dq, leader.ddq
             )
             leader_motion = (leader.kin, V, A)
-        if np.count_nonzero(moving):
-            bias = bias - self._other_normal_accelerations(
-                t, contacts, column, moving, on_leader, leader_motion
+        if self._fast:
+            bias = bias + self._other_terms(
+                t, kin, contacts, column, on_leader, leader_motion, follower, self_pairs
+            )
+        else:
+            if np.count_nonzero(moving):
+                bias = bias - self._other_normal_accelerations(
+                    t, contacts, column, moving, on_leader, leader_motion
+                )
+            selves = () if self_pairs is None else (is_self, self_pairs)
+            bias = bias + self._sliding(
+                t, kin, contacts, column, on_leader, leader_motion, follower, *selves
             )
         kind = self._kind[column]
-        if not n_self:
-            bias = bias + self._sliding(
-                t, kin, contacts, column, on_leader, leader_motion, follower
-            )
+        if self_pairs is None:
             d = contacts.distance
             return BarrierRows(
                 d - self.safety_distance, contacts.d_dot, row, bias, d, kind, np.arange(P)
             )
         kind[is_self] = KIND_SELF
-        # a self pair's two sides are one barrier: rows and biases summed (module docstring)
-        side_b = key >= SELF_KEY + SELF_OTHER_SIDE
-        keep = (~side_b).nonzero()[0]
-        b_side = side_b.nonzero()[0]
-        kept_keys = key[keep]
-        order = np.argsort(kept_keys)
-        partner = order[np.searchsorted(kept_keys, key[b_side] - SELF_OTHER_SIDE, sorter=order)]
-        self_pairs = (keep[partner], b_side)  # (a side, b side) contact indices
-        bias = bias + self._sliding(
-            t, kin, contacts, column, on_leader, leader_motion, follower, is_self, self_pairs
-        )
         A, b = row[keep], bias[keep]
         A[partner] += row[b_side]  # each a side has exactly one b side
         b[partner] += bias[b_side]
@@ -362,6 +378,12 @@ class CollisionBarriers:
         JdJ = self._JdJ
         JdJ[:6] = self.data.J
         JdJ[6:] = self.data.dJ
+        if self._fast:
+            radius = self.radii[capsule]
+            row, bias, c, v_c, w = barrier_kernels.follower_rows(
+                n, contacts.point, radius, capsule, JdJ, kin.dq, self._support
+            )
+            return row, bias, (c, v_c, w)
         VA = ((JdJ * kin.dq) @ self._support)[:, capsule]  # [v_O; omega; A_lin; A_ang] (12, P)
         # n^T (v_O + omega x c) = [n; c x n]^T [v_O; omega]: the row is [n; c x n]^T J
         dual = np.empty((len(n), 6))
@@ -373,6 +395,72 @@ class CollisionBarriers:
         v_c = VA[:3].T + cross(w, c)
         bias = (dual * VA[6:].T).sum(axis=1) + (n * cross(w, v_c)).sum(axis=1)
         return row, bias, (c, v_c, w)
+
+    def _other_terms(
+        self,
+        t: float,
+        kin: Kinematics,
+        contacts: Contacts,
+        column: np.ndarray,
+        on_leader: np.ndarray,
+        leader_motion: tuple[Kinematics, np.ndarray, np.ndarray] | None,
+        follower: tuple[np.ndarray, np.ndarray, np.ndarray],
+        self_pairs: tuple[np.ndarray, np.ndarray] | None,
+    ) -> np.ndarray:
+        """The compiled path's -n^T a_o + sliding (P,) [m/s^2]: what
+        :meth:`_other_normal_accelerations` and :meth:`_sliding` give the biases, in one
+        :func:`barrier_kernels.other_body_terms`."""
+        K = barrier_kernels
+        other_kind = np.where(on_leader, K.OTHER_LEADER, K.OTHER_OBSTACLE)
+        other_index = np.where(on_leader, column - self.M, column)
+        if self_pairs is not None:
+            a, b = self_pairs
+            other_kind[a], other_index[a] = K.OTHER_SELF_A, b
+            other_kind[b] = K.OTHER_SELF_B
+        on_obstacle = other_kind == K.OTHER_OBSTACLE
+        if self.M and np.count_nonzero(on_obstacle):
+            R, state = self._ob_R, self._ob_state
+            for j in set(column[on_obstacle].tolist()):
+                if self._read_state[j]:
+                    st = self._state(t, j)
+                    R[j] = st.R
+                    state[j, 0], state[j, 1], state[j, 2] = st.x, st.v, st.omega
+                    state[j, 3], state[j, 4] = st.a, st.domega
+        if leader_motion is None:
+            VL, AL, caps_l, radii_l = self._no_leader
+        else:
+            assert self.leader is not None
+            kin_l, VL, AL = leader_motion
+            caps_l, radii_l = kin_l.capsules, self.leader.capsule_radii
+        c1, v1, w1 = follower
+        if self.whole_robot:
+            seg1 = np.ascontiguousarray(kin.capsules[contacts.capsule])
+        else:  # the tool point: it does not slide
+            seg1 = np.zeros((len(column), 2, 3))
+            c1, v1, w1 = (np.ascontiguousarray(x) for x in follower)
+        return K.other_body_terms(
+            contacts.normal,
+            contacts.distance,
+            contacts.point,
+            c1,
+            v1,
+            w1,
+            seg1,
+            self.whole_robot,
+            self.witness_sliding,
+            other_kind,
+            other_index,
+            self._ob_moving,
+            self._ob_axis,
+            self._ob_radius,
+            self._ob_ends,
+            self._ob_R,
+            self._ob_state,
+            np.ascontiguousarray(VL),
+            np.ascontiguousarray(AL),
+            np.ascontiguousarray(caps_l),
+            radii_l,
+        )
 
     def _state(self, t: float, j: int) -> MovingFrame:
         """Obstacle j's state at ``t``, evaluated once per time (both the witnesses'
