@@ -32,8 +32,11 @@ test: $(VENV)/.test-installed
 	$(BIN)/pytest -n 2 --dist loadfile
 
 # Every thesis scenario at full length; writes docs/reproduction.md from what it measures.
+# Then each of them again on both paths of the control step (escort.compiled): their logs
+# agree to 1e-9, so the claims are the reference path's too.
 reproduce: $(VENV)/.base-installed
 	$(BIN)/python -m escort.experiments.reproduce --out runs/reproduce --doc docs/reproduction.md
+	$(BIN)/python -m escort.experiments.paths --tol 1e-9
 
 # The clear-view scenes (issue 14), each with and without the line-of-sight term, and the
 # viewpoint search; prints the table of docs/clear-view.md.
