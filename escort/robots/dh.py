@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from escort import spatial
 from escort.errors import ModelError
 
 
@@ -45,9 +46,8 @@ def dh_fixed(row: DHRow) -> pin.SE3:
 
 
 def rot_z(angle: float) -> pin.SE3:
-    """Rot_z(angle) as SE3."""
-    c, s = np.cos(angle), np.sin(angle)
-    return pin.SE3(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))
+    """Rot_z(angle) (:func:`escort.spatial.rot_z`) as SE3."""
+    return pin.SE3(spatial.rot_z(angle), np.zeros(3))
 
 
 @dataclass(frozen=True)
