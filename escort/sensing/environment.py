@@ -24,8 +24,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from escort import compiled
 from escort.errors import ScenarioError
-from escort.geometry import DistanceEstimator, Obstacle
+from escort.geometry import DistanceEstimator, Obstacle, PairGrid
+from escort.geometry.estimator.kernels import sensor_block, sensor_write
 from escort.robots.model import Kinematics
 from escort.sensing.bodies import FollowerBodies
 from escort.sensing.coal_pairs import CoalPairs
@@ -68,6 +70,8 @@ class EstimatorSensor:
             **{"broad_phase": True, **(options or {})},
         )
         self._kept: PairBlock | None = None
+        self._fast = compiled.active()  # the block written by a kernel
+        self._mask = np.zeros((1, 1), dtype=bool) if mask is None else np.ascontiguousarray(mask)
 
     def measure(
         self, t: float, kin: Kinematics, segments: np.ndarray, velocities: np.ndarray
@@ -77,6 +81,8 @@ class EstimatorSensor:
         copies them into the step's block)."""
         est = self.estimator
         some, g, slept = est.update_awake(t, segments, velocities, checked=False)  # 1 kHz
+        if self._fast:
+            return self._block_fast(some, g, slept)
         if some is None:
             distance = np.where(g.distance <= self.sensing_range, g.distance, np.inf)
             if self.mask is not None:
@@ -103,6 +109,47 @@ class EstimatorSensor:
         block.normal[:, some] = g.normal
         block.robot_point[:, some] = g.robot_surface_point()
         block.obstacle_point[:, some] = g.obstacle_point
+        return block
+
+    def _block_fast(self, some: np.ndarray | None, g: PairGrid, slept: np.ndarray) -> PairBlock:
+        """:meth:`measure`'s block written by a kernel (the same numbers)."""
+        has_mask = self.mask is not None
+        if some is None:
+            K, M = g.distance.shape
+            distance, surface = np.empty((K, M)), np.empty((K, M, 3))
+            sensor_block(
+                g.distance,
+                g.robot_point,
+                g.normal,
+                g.robot_radius,
+                self.sensing_range,
+                self._mask,
+                has_mask,
+                distance,
+                surface,
+            )
+            return PairBlock(distance, g.d_dot, g.normal, surface, g.obstacle_point)
+        block = self._kept
+        if block is None:
+            K, M = g.distance.shape[0], self.estimator.M
+            block = self._kept = PairBlock(
+                np.full((K, M), np.inf),
+                *(np.full((K, M, 3) if i else (K, M), np.nan) for i in (0, 1, 1, 1)),
+            )
+        sensor_write(
+            np.asarray(some, dtype=np.int64),
+            np.asarray(slept, dtype=np.int64),
+            g.distance,
+            g.d_dot,
+            g.robot_point,
+            g.obstacle_point,
+            g.normal,
+            g.robot_radius,
+            self.sensing_range,
+            self._mask,
+            has_mask,
+            *block,
+        )
         return block
 
     @property

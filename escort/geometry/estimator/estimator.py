@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from escort import compiled
 from escort.errors import ShapeError
 from escort.geometry.base import Shape
 from escort.geometry.checks import as_count, as_positive, as_segments, as_time
@@ -29,6 +30,15 @@ from escort.geometry.estimator.columns import ColumnBuffers, ColumnKind, ColumnL
 from escort.geometry.estimator.descent_batch import DescentBatch
 from escort.geometry.estimator.frames import ObstacleFrames
 from escort.geometry.estimator.halfspaces import HalfSpaceBatch
+from escort.geometry.estimator.kernels import (
+    BOTH,
+    CAPSULE,
+    COLUMNS,
+    FINISH,
+    HALFSPACE,
+    OTHER,
+)
+from escort.geometry.estimator.kernels import measure as _measure_kernel
 from escort.geometry.estimator.params import DescentParams
 from escort.geometry.estimator.segments import SegmentBatch
 from escort.geometry.fast_ops import dot
@@ -126,6 +136,11 @@ class DistanceEstimator:
             self._batch(g.group[0], g.columns, g.shapes, g.static) for g in self.layout.groups
         ]
         self.frames = ObstacleFrames(obs, self.layout)
+        # The fast path (escort.compiled): the closed forms, the gather and the rates in one
+        # kernel; the other batches (the descent, boxes in closed form) stay the reference's.
+        self._fast = compiled.active()
+        if self._fast:
+            self._columns_plan()
         self._t_prev: float | None = None
         self.broad_phase: BroadPhase | None = None
         #: the obstacles measured at the last update (int array), None: all of them
@@ -202,6 +217,32 @@ class DistanceEstimator:
         if method == "descent":
             return DescentBatch(columns, shapes, static, self.params)
         return _BATCHES[method](columns, shapes, static)
+
+    def _columns_plan(self) -> None:
+        """The fast path's description of the columns: each one's kind and parameters (in its
+        obstacle's frame), and the gather of the whole layout."""
+        C = self.layout.n_columns
+        kind = np.full(C, OTHER, dtype=np.int64)
+        param = np.zeros((C, 7))
+        for b in self.batches:
+            if isinstance(b, HalfSpaceBatch):
+                kind[b.columns] = HALFSPACE
+                param[b.columns, 0:3] = b.normal
+                param[b.columns, 3] = b.offset
+            elif isinstance(b, CapsuleBatch):
+                kind[b.columns] = CAPSULE
+                param[b.columns, 0:3] = b.start
+                param[b.columns, 3:6] = b.end
+                param[b.columns, 6] = b.radius
+        self._kind, self._param = kind, param
+        layout = self.layout
+        first, unions = layout._first, layout._unions
+        self._whole_plan = _plan(
+            np.arange(C, dtype=np.int64), first, unions, np.arange(self.M), self.batches
+        )
+        self._awake_plan: _FastPlan | None = None
+        self._no_mask = np.zeros((1, 1), dtype=bool)
+        self._no_velocity = np.zeros((1, 2, 3))
 
     def reset(self) -> None:
         """Forget the warm start (the next update starts every descent from scratch) and
@@ -377,6 +418,10 @@ class DistanceEstimator:
             return None, self._measure_all(t, seg, segment_velocities, dt, mask, spin)
         self._whole = False
         plan = self._awake
+        if self._fast:
+            return idx, self._measure_fast(
+                self._awake_fast_plan(idx), seg, segment_velocities, dt, mask, spin
+            )
         cols = plan.columns
         inputs = BatchInput(
             SegmentBatch.of(seg, self.radii),
@@ -407,6 +452,8 @@ class DistanceEstimator:
     ) -> PairGrid:
         """Every obstacle measured by its group's whole batch (the update without a broad
         phase, frames already read)."""
+        if self._fast:
+            return self._measure_fast(self._whole_plan, seg, segment_velocities, dt, mask, spin)
         layout = self.layout
         inputs = BatchInput(
             SegmentBatch.of(seg, self.radii),
@@ -425,6 +472,95 @@ class DistanceEstimator:
         if mask is not None:
             active &= mask
         return PairGrid(dist, d_dot, s, P, Q, N, active, dist < 0.0, self.radii)
+
+    def _awake_fast_plan(self, idx: np.ndarray) -> _FastPlan:
+        """The fast path's plan of the awake columns (made again when they change)."""
+        plan, fp = self._awake, self._awake_plan
+        if fp is None or fp.source is not plan.columns:
+            fp = self._awake_plan = _plan(
+                plan.columns, plan._first, plan._unions, idx, plan.batches
+            )
+        return fp
+
+    def _measure_fast(
+        self,
+        plan: _FastPlan,
+        seg: np.ndarray,
+        segment_velocities: ArrayLike | None,
+        dt: float,
+        mask: np.ndarray | None,
+        spin: bool,
+    ) -> PairGrid:
+        """The fast path of :meth:`_measure_all` (and of the broad phase's awake update) for
+        the columns of ``plan``: one kernel call, two around the reference batches if any."""
+        K, n, frames = self.K, len(plan.obstacle), self.frames
+        seg = np.ascontiguousarray(seg)
+        if segment_velocities is None:
+            sv, has_v = self._no_velocity, False
+        else:
+            sv = np.asarray(segment_velocities, dtype=float)
+            if sv.shape[-1] == 2:
+                sv = np.concatenate([sv, np.zeros((*sv.shape[:-1], 1))], axis=-1)
+            sv, has_v = np.ascontiguousarray(sv), True
+        d, s = np.empty((K, n)), np.empty((K, n))
+        P, Q, N = np.empty((K, n, 3)), np.empty((K, n, 3)), np.empty((K, n, 3))
+        d_dot = np.empty((K, n))
+        active, pen = np.empty((K, n), dtype=bool), np.empty((K, n), dtype=bool)
+        if plan.identity and not plan.reference:  # columns are obstacles: no copies
+            cb = ColumnBuffers(d, s, P, Q, N)
+        else:
+            cb = ColumnBuffers.empty(K, len(plan.columns))
+        has_mask = mask is not None
+        m = self._no_mask if mask is None else np.ascontiguousarray(mask)
+        args = (
+            seg,
+            self.radii,
+            sv,
+            has_v,
+            plan.columns,
+            self._kind,
+            self._param,
+            frames.column_rotation,
+            frames.column_origin,
+            *cb,
+            plan.members,
+            plan.ptr,
+            plan.obstacle,
+            bool(frames.moving),
+            spin,
+            frames.velocity,
+            frames.position,
+            frames.angular_velocity,
+            m,
+            has_mask,
+            self.sensing_range,
+            d,
+            d_dot,
+            s,
+            P,
+            Q,
+            N,
+            active,
+            pen,
+        )
+        if plan.reference:
+            _measure_kernel(COLUMNS, *args)
+            cols = plan.columns
+            inputs = BatchInput(
+                SegmentBatch.of(seg, self.radii),
+                frames.column_rotation[cols],
+                frames.column_origin[cols],
+                None if mask is None else mask[:, self.layout.owner[cols]],
+                self.sensing_range,
+                float(dt),
+                cb,
+            )
+            for batch in plan.reference:
+                batch.compute(inputs)
+            _measure_kernel(FINISH, *args)
+        else:
+            _measure_kernel(BOTH, *args)
+        return PairGrid(d, d_dot, s, P, Q, N, active, pen, self.radii)
 
     def _check_step(self, t: float, segment_velocities: ArrayLike | None, dt: float | None) -> None:
         owner = "DistanceEstimator.update"
@@ -495,6 +631,44 @@ def _radii(robot_radii: ArrayLike, K: int) -> np.ndarray:
 
 
 _NO_OBSTACLES = np.zeros(0, dtype=np.int_)
+
+
+class _FastPlan(NamedTuple):
+    """The fast path's plan of an update: the columns measured and how they gather."""
+
+    source: np.ndarray  # the columns array it was made from (a new one: a new plan)
+    columns: np.ndarray  # (n,) int64 layout columns, in the order of the column buffers
+    members: np.ndarray  # int64, the columns (compact indices) of each output obstacle...
+    ptr: np.ndarray  # (m + 1,) int64 ...: obstacle i's are members[ptr[i]:ptr[i + 1]]
+    obstacle: np.ndarray  # (m,) int64 the estimator's index of each output obstacle
+    identity: bool  # one column per obstacle, in order
+    reference: list[Batch]  # the batches left to the reference path (not closed forms)
+
+
+def _plan(
+    columns: np.ndarray,
+    first: np.ndarray,
+    unions: dict[int, np.ndarray],
+    obstacle: np.ndarray,
+    batches: list[Batch],
+) -> _FastPlan:
+    """The plan of the columns ``columns`` whose output obstacle i reads column ``first[i]``
+    or, a union, the closest of ``unions[i]`` (closest_pieces' arguments)."""
+    members: list[int] = []
+    ptr = [0]
+    for i, j in enumerate(first.tolist()):
+        members.extend(unions[i].tolist() if i in unions else [j])
+        ptr.append(len(members))
+    identity = not unions and bool(np.array_equal(first, np.arange(len(columns))))
+    return _FastPlan(
+        columns,
+        np.ascontiguousarray(columns, dtype=np.int64),
+        np.array(members, dtype=np.int64),
+        np.array(ptr, dtype=np.int64),
+        np.ascontiguousarray(obstacle, dtype=np.int64),
+        identity,
+        [b for b in batches if not isinstance(b, HalfSpaceBatch | CapsuleBatch)],
+    )
 
 
 class AwakeGrid(NamedTuple):
