@@ -36,7 +36,12 @@ from escort.geometry.estimator.kernels import (
     COLUMNS,
     FINISH,
     HALFSPACE,
+    HAS_MASK,
+    HAS_VELOCITY,
+    MOVING,
     OTHER,
+    SPIN,
+    pack_plan,
 )
 from escort.geometry.estimator.kernels import measure as _measure_kernel
 from escort.geometry.estimator.params import DescentParams
@@ -238,7 +243,7 @@ class DistanceEstimator:
         layout = self.layout
         first, unions = layout._first, layout._unions
         self._whole_plan = _plan(
-            np.arange(C, dtype=np.int64), first, unions, np.arange(self.M), self.batches
+            np.arange(C, dtype=np.int64), kind, first, unions, np.arange(self.M), self.batches
         )
         self._awake_plan: _FastPlan | None = None
         self._no_mask = np.zeros((1, 1), dtype=bool)
@@ -478,7 +483,7 @@ class DistanceEstimator:
         plan, fp = self._awake, self._awake_plan
         if fp is None or fp.source is not plan.columns:
             fp = self._awake_plan = _plan(
-                plan.columns, plan._first, plan._unions, idx, plan.batches
+                plan.columns, self._kind, plan._first, plan._unions, idx, plan.batches
             )
         return fp
 
@@ -493,15 +498,23 @@ class DistanceEstimator:
     ) -> PairGrid:
         """The fast path of :meth:`_measure_all` (and of the broad phase's awake update) for
         the columns of ``plan``: one kernel call, two around the reference batches if any."""
-        K, n, frames = self.K, len(plan.obstacle), self.frames
-        seg = np.ascontiguousarray(seg)
+        K, n, frames = self.K, plan.n_out, self.frames
+        flags = MOVING if frames.moving else 0
+        if spin:
+            flags |= SPIN
         if segment_velocities is None:
-            sv, has_v = self._no_velocity, False
+            sv = self._no_velocity
         else:
             sv = np.asarray(segment_velocities, dtype=float)
             if sv.shape[-1] == 2:
                 sv = np.concatenate([sv, np.zeros((*sv.shape[:-1], 1))], axis=-1)
-            sv, has_v = np.ascontiguousarray(sv), True
+            sv = np.ascontiguousarray(sv)
+            flags |= HAS_VELOCITY
+        if mask is None:
+            m = self._no_mask
+        else:
+            m = np.ascontiguousarray(mask)
+            flags |= HAS_MASK
         d, s = np.empty((K, n)), np.empty((K, n))
         P, Q, N = np.empty((K, n, 3)), np.empty((K, n, 3)), np.empty((K, n, 3))
         d_dot = np.empty((K, n))
@@ -510,29 +523,18 @@ class DistanceEstimator:
             cb = ColumnBuffers(d, s, P, Q, N)
         else:
             cb = ColumnBuffers.empty(K, len(plan.columns))
-        has_mask = mask is not None
-        m = self._no_mask if mask is None else np.ascontiguousarray(mask)
+        seg = np.ascontiguousarray(seg)
         args = (
             seg,
             self.radii,
             sv,
-            has_v,
-            plan.columns,
-            self._kind,
+            plan.packed,
             self._param,
             frames.column_rotation,
             frames.column_origin,
             *cb,
-            plan.members,
-            plan.ptr,
-            plan.obstacle,
-            bool(frames.moving),
-            spin,
-            frames.velocity,
-            frames.position,
-            frames.angular_velocity,
+            frames.motion,
             m,
-            has_mask,
             self.sensing_range,
             d,
             d_dot,
@@ -544,22 +546,25 @@ class DistanceEstimator:
             pen,
         )
         if plan.reference:
-            _measure_kernel(COLUMNS, *args)
-            cols = plan.columns
+            _measure_kernel(flags | COLUMNS, *args)
+            if plan.whole:  # as _measure_all hands its batches
+                R, p, cm = (
+                    frames.column_rotation,
+                    frames.column_origin,
+                    self.layout.column_mask(mask),
+                )
+            else:  # as _update_awake does
+                cols = plan.columns
+                R, p = frames.column_rotation[cols], frames.column_origin[cols]
+                cm = None if mask is None else mask[:, self.layout.owner[cols]]
             inputs = BatchInput(
-                SegmentBatch.of(seg, self.radii),
-                frames.column_rotation[cols],
-                frames.column_origin[cols],
-                None if mask is None else mask[:, self.layout.owner[cols]],
-                self.sensing_range,
-                float(dt),
-                cb,
+                SegmentBatch.of(seg, self.radii), R, p, cm, self.sensing_range, float(dt), cb
             )
             for batch in plan.reference:
                 batch.compute(inputs)
-            _measure_kernel(FINISH, *args)
+            _measure_kernel(flags | FINISH, *args)
         else:
-            _measure_kernel(BOTH, *args)
+            _measure_kernel(flags | BOTH, *args)
         return PairGrid(d, d_dot, s, P, Q, N, active, pen, self.radii)
 
     def _check_step(self, t: float, segment_velocities: ArrayLike | None, dt: float | None) -> None:
@@ -638,35 +643,37 @@ class _FastPlan(NamedTuple):
 
     source: np.ndarray  # the columns array it was made from (a new one: a new plan)
     columns: np.ndarray  # (n,) int64 layout columns, in the order of the column buffers
-    members: np.ndarray  # int64, the columns (compact indices) of each output obstacle...
-    ptr: np.ndarray  # (m + 1,) int64 ...: obstacle i's are members[ptr[i]:ptr[i + 1]]
-    obstacle: np.ndarray  # (m,) int64 the estimator's index of each output obstacle
+    packed: np.ndarray  # the kernel's plan (kernels.pack_plan)
+    n_out: int  # the obstacles of the output
     identity: bool  # one column per obstacle, in order
+    whole: bool  # every column of the layout (the update without sleepers)
     reference: list[Batch]  # the batches left to the reference path (not closed forms)
 
 
 def _plan(
     columns: np.ndarray,
+    kind: np.ndarray,
     first: np.ndarray,
     unions: dict[int, np.ndarray],
     obstacle: np.ndarray,
     batches: list[Batch],
 ) -> _FastPlan:
-    """The plan of the columns ``columns`` whose output obstacle i reads column ``first[i]``
-    or, a union, the closest of ``unions[i]`` (closest_pieces' arguments)."""
+    """The plan of the layout columns ``columns`` (of ``kind``) whose output obstacle i reads
+    column ``first[i]`` or, a union, the closest of ``unions[i]`` (closest_pieces'
+    arguments)."""
     members: list[int] = []
     ptr = [0]
     for i, j in enumerate(first.tolist()):
         members.extend(unions[i].tolist() if i in unions else [j])
         ptr.append(len(members))
-    identity = not unions and bool(np.array_equal(first, np.arange(len(columns))))
+    cols = np.ascontiguousarray(columns, dtype=np.int64)
     return _FastPlan(
         columns,
-        np.ascontiguousarray(columns, dtype=np.int64),
-        np.array(members, dtype=np.int64),
-        np.array(ptr, dtype=np.int64),
-        np.ascontiguousarray(obstacle, dtype=np.int64),
-        identity,
+        cols,
+        pack_plan(cols, kind, np.array(members, dtype=np.int64), np.array(ptr), obstacle),
+        len(obstacle),
+        not unions and bool(np.array_equal(first, np.arange(len(columns)))),
+        len(cols) == len(kind) and bool(np.array_equal(cols, np.arange(len(kind)))),
         [b for b in batches if not isinstance(b, HalfSpaceBatch | CapsuleBatch)],
     )
 

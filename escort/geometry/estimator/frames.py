@@ -42,9 +42,10 @@ class ObstacleFrames:
         self._piece_rotation, self._piece_center = layout.piece_rotation, layout.piece_center
         self.moving = [m for m, o in enumerate(obstacles) if o.motion.moving]
         self.rotation = np.tile(np.eye(3), (M, 1, 1))
-        self.position = np.zeros((M, 3))
-        self.velocity = np.zeros((M, 3))
-        self.angular_velocity = np.zeros((M, 3))
+        #: (3, M, 3) position, velocity and angular velocity in one buffer (the fast path
+        #: hands it to its kernel as one argument); the three attributes are views of it.
+        self.motion = np.zeros((3, M, 3))
+        self.position, self.velocity, self.angular_velocity = self.motion
         for m, o in enumerate(obstacles):
             if not o.motion.moving:
                 st = o.state(0.0)
@@ -110,6 +111,7 @@ class ObstacleFrames:
         """
         if which is not None or self._time != t:
             last = self._last
+            turned = False
             for m in self.moving if which is None else which:
                 st = self._obstacles[m].motion.state(t)
                 prev = last[m]
@@ -122,6 +124,7 @@ class ObstacleFrames:
                     self.velocity[m] = st.v
                 if prev is None or st.omega is not prev.omega:
                     self.angular_velocity[m] = st.omega
+                    turned = True
                 last[m] = st
             if which is None:
                 columns = self._moving_columns
@@ -129,7 +132,8 @@ class ObstacleFrames:
                 columns = self.columns_of(which)
             self._refresh_columns(columns)
             self._time = t if which is None else None
-            self.spin = bool(self.angular_velocity.any())
+            if turned:  # (no angular velocity written: the spin of the last time stands)
+                self.spin = bool(self.angular_velocity.any())
         return self.spin
 
     def point_velocity(

@@ -33,16 +33,23 @@ __all__ = [
     "COLUMNS",
     "FINISH",
     "HALFSPACE",
+    "HAS_MASK",
+    "HAS_VELOCITY",
+    "MOVING",
     "OTHER",
+    "SPIN",
     "measure",
+    "pack_plan",
     "sensor_block",
     "sensor_write",
 ]
 
 #: Column kinds of :func:`measure`.
 OTHER, HALFSPACE, CAPSULE = 0, 1, 2
-#: Stages of :func:`measure`: the closed-form columns, the gather and rates, or both.
+#: Flags of :func:`measure`: its stages (the closed-form columns, the gather and rates, or
+#: both), and what the update has: segment velocities, moving obstacles, turning ones, a mask.
 COLUMNS, FINISH, BOTH = 1, 2, 3
+HAS_VELOCITY, MOVING, SPIN, HAS_MASK = 4, 8, 16, 32
 
 
 @kernel
@@ -286,13 +293,11 @@ def _finish(
 
 @kernel
 def measure(
-    stage: int,
+    flags: int,
     seg: np.ndarray,
     radius: np.ndarray,
     velocity: np.ndarray,
-    has_velocity: bool,
-    cols: np.ndarray,
-    kind: np.ndarray,
+    plan: np.ndarray,
     param: np.ndarray,
     rotation: np.ndarray,
     origin: np.ndarray,
@@ -301,16 +306,8 @@ def measure(
     col_P: np.ndarray,
     col_Q: np.ndarray,
     col_N: np.ndarray,
-    members: np.ndarray,
-    ptr: np.ndarray,
-    obstacle: np.ndarray,
-    moving: bool,
-    spin: bool,
-    v_obs: np.ndarray,
-    p_obs: np.ndarray,
-    w_obs: np.ndarray,
+    motion: np.ndarray,
     mask: np.ndarray,
-    has_mask: bool,
     sensing_range: float,
     d: np.ndarray,
     d_dot: np.ndarray,
@@ -323,27 +320,37 @@ def measure(
 ) -> None:
     """One update of the estimator's compiled part, world frame [m, m/s].
 
-    ``seg`` (K, 2, 3) the robot's segments, ``radius`` (K,) their capsule radii,
-    ``velocity`` (K, 2, 3) their end points' velocities (read when ``has_velocity``);
-    ``cols`` (n,) the layout columns measured, of ``kind`` (C,) (:data:`HALFSPACE`,
-    :data:`CAPSULE`, or :data:`OTHER`: written by a reference batch) with ``param`` (C, 7)
-    in the obstacles' frames, and the columns' world ``rotation`` (C, 3, 3) and ``origin``
-    (C, 3); ``col_*`` the (K, n) column buffers. Stage :data:`COLUMNS` fills the
-    closed-form columns; :data:`FINISH` gathers the columns to the obstacles into ``d`` ...
-    ``penetrating`` (see :func:`_finish`; ``v_obs``, ``p_obs``, ``w_obs`` (M, 3) the
-    obstacles' velocities, origins and angular velocities, read when ``moving``, the last
-    when ``spin``; ``mask`` (K, M) when ``has_mask``); :data:`BOTH` does both.
+    ``flags``: :data:`COLUMNS` (fill the closed-form columns), :data:`FINISH` (gather them
+    to the obstacles, see :func:`_finish`), or both, with :data:`HAS_VELOCITY`,
+    :data:`MOVING`, :data:`SPIN`, :data:`HAS_MASK`. ``seg`` (K, 2, 3) the robot's segments,
+    ``radius`` (K,) their capsule radii, ``velocity`` (K, 2, 3) their end points'
+    velocities; ``plan`` the int64 plan of :func:`pack_plan` (the columns, their kinds,
+    the gather); ``param`` (C, 7) the columns' parameters in their obstacles' frames and
+    ``rotation`` (C, 3, 3), ``origin`` (C, 3) the columns' world frames; ``col_*`` the
+    (K, n) column buffers; ``motion`` (3, M, 3) the obstacles' origins, velocities and
+    angular velocities; ``mask`` (K, M); the outputs ``d`` ... ``penetrating`` (K, m).
     """
-    if stage & COLUMNS:
+    n, n_members, n_out, C = plan[0], plan[1], plan[2], plan[3]
+    o = 4
+    cols = plan[o : o + n]
+    o += n
+    kind = plan[o : o + C]
+    o += C
+    members = plan[o : o + n_members]
+    o += n_members
+    ptr = plan[o : o + n_out + 1]
+    o += n_out + 1
+    obstacle = plan[o : o + n_out]
+    if flags & COLUMNS:
         _columns(
             seg, radius, cols, kind, param, rotation, origin, col_d, col_s, col_P, col_Q, col_N
         )
-    if stage & FINISH:
+    if flags & FINISH:
         _finish(
             velocity,
-            has_velocity,
-            moving,
-            spin,
+            (flags & HAS_VELOCITY) != 0,
+            (flags & MOVING) != 0,
+            (flags & SPIN) != 0,
             col_d,
             col_s,
             col_P,
@@ -352,11 +359,11 @@ def measure(
             members,
             ptr,
             obstacle,
-            v_obs,
-            p_obs,
-            w_obs,
+            motion[1],
+            motion[0],
+            motion[2],
             mask,
-            has_mask,
+            (flags & HAS_MASK) != 0,
             sensing_range,
             d,
             d_dot,
@@ -367,6 +374,20 @@ def measure(
             active,
             penetrating,
         )
+
+
+def pack_plan(
+    columns: np.ndarray,
+    kind: np.ndarray,
+    members: np.ndarray,
+    ptr: np.ndarray,
+    obstacle: np.ndarray,
+) -> np.ndarray:
+    """The int64 plan :func:`measure` reads: a header (n, the members' count, m, C), the n
+    layout ``columns`` measured, the C columns' ``kind``, and the gather: output obstacle i
+    (the estimator's ``obstacle[i]``) reads the compact columns members[ptr[i]:ptr[i+1]]."""
+    header = [len(columns), len(members), len(obstacle), len(kind)]
+    return np.concatenate([header, columns, kind, members, ptr, obstacle]).astype(np.int64)
 
 
 @kernel
