@@ -36,6 +36,10 @@ from escort.sensing.environment import EstimatorSensor
 from escort.spatial import exp_so3
 
 TOL = 1e-10
+
+pytestmark = pytest.mark.skipif(
+    not compiled.active(), reason="the fast path is off (ESCORT_COMPILED=0)"
+)
 FIELDS = ("distance", "d_dot", "segment_param", "robot_point", "obstacle_point", "normal")
 
 

@@ -50,7 +50,10 @@ The modules, one concept each:
 - :mod:`~escort.geometry.estimator.descent_batch` and
   :mod:`~escort.geometry.estimator.canonical`: the descent and its shapes' evaluation;
 - :mod:`~escort.geometry.estimator.broad_phase` and
-  :mod:`~escort.geometry.estimator.awake`: the sleeping obstacles and the awake columns.
+  :mod:`~escort.geometry.estimator.awake`: the sleeping obstacles and the awake columns;
+- :mod:`~escort.geometry.estimator.kernels`: the fast path (:mod:`escort.compiled`): the
+  closed forms, the gather and the rates of an update in one compiled call, the descent's
+  batches left to their reference implementation.
 """
 
 from escort.geometry.estimator.batch import Batch, BatchInput
