@@ -32,6 +32,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from escort import compiled
+from escort.control import _inverse_kernels
 from escort.errors import ControlError
 from escort.robots.model import Kinematics
 
@@ -85,7 +87,8 @@ class DampedInverse:
     ``damping`` k [-], ``region`` epsilon [-], ``extra`` lambda_max [-]; ``rows`` 6, or 2
     for the position rows of a planar robot. :meth:`factor` is computed once per evaluated
     state and shared by everyone who holds this object (the follower and avoidance laws of
-    one run): the last state's factor is kept.
+    one run): the last state's factor is kept. Built on the compiled fast path
+    (:mod:`escort.compiled`), :meth:`of` runs :mod:`escort.control._inverse_kernels`.
     """
 
     def __init__(
@@ -106,6 +109,7 @@ class DampedInverse:
         self._identity = np.eye(self.rows)
         self._kin: Kinematics | None = None
         self._factor: DampedFactor | None = None
+        self._fast = compiled.active()
 
     @property
     def variable(self) -> bool:
@@ -122,9 +126,25 @@ class DampedInverse:
 
     def of(self, J: np.ndarray) -> DampedFactor:
         """The damped inverse of a Jacobian ``J`` (rows, nq) (not cached)."""
+        if self._fast:
+            return self._of_fast(J)
         gram = J @ J.T
         extra2 = 0.0
         if self.variable:
             extra2 = singular_damping(float(np.linalg.eigvalsh(gram)[0]), self.region, self.extra)
         mu = self.damping * self.damping + extra2
         return DampedFactor(J, np.linalg.inv(gram + mu * self._identity), mu, extra2)
+
+    def _of_fast(self, J: np.ndarray) -> DampedFactor:
+        """:meth:`of` by the compiled kernel (:mod:`escort.control._inverse_kernels`)."""
+        region, extra = (self.region, self.extra) if self.variable else (0.0, 0.0)
+        rows = len(J)
+        gram, L, X = np.empty((rows, rows)), np.empty((rows, rows)), np.empty((rows, rows))
+        kernel, args = _inverse_kernels.damped_factor, (self.damping, region, extra)
+        mu, extra2, status = kernel(J, *args, np.nan, gram, L, X)
+        if status == _inverse_kernels.NEEDS_EIGENVALUE:  # inside the damping's region
+            sigma2_min = float(np.linalg.eigvalsh(gram)[0])
+            mu, extra2, status = kernel(J, *args, sigma2_min, gram, L, X)
+        if status == _inverse_kernels.NOT_POSITIVE:  # singular to rounding, without damping
+            return DampedFactor(J, np.linalg.inv(gram + mu * np.eye(rows)), mu, extra2)
+        return DampedFactor(J, X, mu, extra2)
