@@ -27,11 +27,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from escort import compiled
+from escort.control import _follower_kernels as fk
 from escort.control.avoidance import AvoidanceOutput
 from escort.control.effort import Effort, fit_command, prioritized_torque
 from escort.control.inverse import EXTRA, REGION, DampedFactor, DampedInverse
 from escort.control.limits import JointLimits
-from escort.control.orientation import orientation_command
+from escort.control.orientation import OrientationError, orientation_command
 from escort.control.tracking import TrackingError, tracking_error
 from escort.errors import ControlError
 from escort.robots.model import Kinematics
@@ -82,6 +84,9 @@ class FollowerController(ABC):
 
 
 _ZERO3 = np.zeros(3)
+#: The kernel's orientation arguments where the law has no orientation loop (planar): a
+#: zero error with R a view of a pose, as the real ones are (one compiled signature).
+_NO_ORIENTATION = OrientationError(np.eye(4)[:3, :3], _ZERO3, np.eye(3), _ZERO3)
 #: Default posture gains [1/s^2], [1/s]: critically damped, a 0.3 s time constant, well
 #: below the task's (kp = 100).
 POSTURE_KP = 10.0
@@ -143,6 +148,10 @@ class TaskSpaceController(FollowerController):
     scaled command needs the envelope's clip or scales the avoidance part, the feasible
     command nearest it with the avoidance whole, the pushing contacts first
     (:func:`~escort.control.effort.fit_command`).
+
+    Built on the compiled fast path (:mod:`escort.compiled`), :meth:`command` runs the law
+    in one kernel (:mod:`escort.control._follower_kernels`; the contact fit's QP stays in
+    Python); it reads the gains, limits and torque limits once, at its first call.
     """
 
     def __init__(
@@ -183,6 +192,8 @@ class TaskSpaceController(FollowerController):
         self.limits = limits
         self.torque_limits = effective_limits(torque_limits)
         self.contact_fit = contact_fit
+        self._fast = compiled.active()
+        self._params: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def command(
         self,
@@ -205,6 +216,8 @@ class TaskSpaceController(FollowerController):
         """
         if error is None:
             error = tracking_error(kin, ref)
+        if self._fast and (self.planar or error.orientation is not None):
+            return self._command_fast(kin, ref, avoidance, error)
         factor = self.inverse.factor(kin)
         rows = self.rows
         U_p = ref.a - self.kp * error.e - self.kd * error.e_dot  # (5.11)
@@ -274,8 +287,22 @@ class TaskSpaceController(FollowerController):
         inside = np.all((scaled >= bounds[0]) & (scaled <= bounds[1]))
         if effort.avoidance == 1.0 and inside:
             return None
+        return self._fit(kin, rows, demand, effort.tracking, ddq_track, ddq_avoid, bounds)
+
+    def _fit(
+        self,
+        kin: Kinematics,
+        rows: np.ndarray,
+        demand: np.ndarray,
+        tracking: float,
+        ddq_track: np.ndarray,
+        ddq_avoid: np.ndarray,
+        bounds: tuple[np.ndarray, np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(tau, ddq) of the contact fit for the contacts' ``rows`` and ``demand``, with
+        the tracking part scaled by ``tracking``; None where it has no solution."""
         M, h = kin.dynamics()
-        target = effort.tracking * ddq_track + ddq_avoid
+        target = tracking * ddq_track + ddq_avoid
         J = kin.J[: self.rows]
         fitted = fit_command(M, h, target, self.torque_limits, bounds, rows, demand, J)
         if fitted is None:
@@ -284,6 +311,91 @@ class TaskSpaceController(FollowerController):
         if self.torque_limits is not None:  # the solver's tolerance
             tau = np.clip(tau, -self.torque_limits, self.torque_limits)
         return tau, fitted
+
+    def _command_fast(
+        self,
+        kin: Kinematics,
+        ref: MovingFrame,
+        avoidance: AvoidanceOutput | None,
+        error: TrackingError,
+    ) -> ControlOutput:
+        """:meth:`command` by the kernel :func:`~escort.control._follower_kernels.
+        task_space_command` (the contact fit, where due, by :meth:`_fit`)."""
+        factor = self.inverse.factor(kin)
+        M, h = kin.dynamics()
+        q = kin.q
+        if self.posture is None:
+            self.posture = q.copy()
+        params = self._params
+        if params is None or params[1].shape[1] != len(q):
+            params = self._params = self._kernel_parameters(len(q))
+        consts, joints, work = params
+        o = error.orientation
+        if self.planar or o is None:
+            o = _NO_ORIENTATION
+        use_orientation = not self.planar
+        if avoidance is None:
+            avoiding, extra_position, extra = False, _ZERO3, None
+        else:
+            avoiding, extra_position = True, avoidance.extra_position
+            extra = avoidance.extra_orientation
+        nq = len(q)
+        tau, ddq, U = np.empty(nq), np.empty(nq), np.empty(self.rows)
+        a, b, limited, inside, kind = fk.task_space_command(
+            kin.J, self.rows, factor.gram_inverse, factor.extra2, kin.jdot_dq, M, h, q,
+            kin.dq, error.e, error.e_dot, ref.a, ref.domega, use_orientation, o.Phi,
+            o.Phi_dot, o._B, o._Bdot_Phidot, o.R, o.omega, o.omega_e, avoiding,
+            extra_position, extra is not None, _ZERO3 if extra is None else extra,
+            self.posture, consts, joints, work, tau, ddq, U,
+        )  # fmt: skip
+        out = ControlOutput(tau, ddq, U, error, a, b, limited)
+        if (
+            kind != fk.SCALED
+            or not self.contact_fit
+            or avoidance is None
+            or consts[fk.HAS_ENVELOPE] == 0.0
+            or (b == 1.0 and inside)
+        ):
+            return out
+        rows, demand = avoidance.contact_rows, avoidance.contact_demand
+        if rows is None or demand is None:
+            return out
+        nq = len(q)
+        bounds = (work[fk.LO, :nq].copy(), work[fk.HI, :nq].copy())
+        ddq_track, ddq_avoid = work[fk.DDQ_TRACK, :nq].copy(), work[fk.DDQ_AVOID, :nq].copy()
+        fitted = self._fit(kin, rows, demand, a, ddq_track, ddq_avoid, bounds)
+        if fitted is None:
+            return out
+        return out._replace(tau=fitted[0], ddq=fitted[1], limited=True)
+
+    def _kernel_parameters(self, nq: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(consts, joints, work) of :func:`~escort.control._follower_kernels.
+        task_space_command` for a robot of ``nq`` joints."""
+        consts = np.zeros(fk.N_CONSTS)
+        joints = np.zeros((fk.N_JOINT_ROWS, nq))
+        consts[[fk.KP, fk.KD, fk.KPO, fk.KDO]] = self.kp, self.kd, self.kpo, self.kdo
+        consts[[fk.POSTURE_KP, fk.POSTURE_KD]] = self.posture_kp, self.posture_kd
+        limits = self.limits
+        if limits is not None:
+            consts[fk.HAS_LIMITS] = 1.0
+            envelope, field = limits.envelope, limits.field
+            if envelope is not None:
+                consts[fk.HAS_ENVELOPE], consts[fk.RATE] = 1.0, envelope.rate
+                joints[fk.LOWER], joints[fk.UPPER] = envelope.lower, envelope.upper
+                joints[fk.SPEED], joints[fk.TWO_A] = envelope.speed, envelope.two_a
+                joints[fk.DECELERATION] = envelope.deceleration
+            if field is not None:
+                consts[fk.HAS_FIELD] = 1.0
+                consts[[fk.ETA, fk.RHO0, fk.D_MIN]] = field.eta, field.rho0, field.d_min
+                if field.max_force is not None:
+                    consts[fk.HAS_MAX_FORCE], consts[fk.MAX_FORCE] = 1.0, field.max_force
+                joints[fk.FIELD_LOWER], joints[fk.FIELD_UPPER] = field.lower, field.upper
+                joints[fk.FIELD_ACTIVE] = field.active
+        if self.torque_limits is not None:
+            consts[fk.HAS_TORQUE_LIMITS] = 1.0
+            joints[fk.TORQUE_LIMIT] = self.torque_limits
+            joints[fk.NEG_TORQUE_LIMIT] = -self.torque_limits
+        return consts, joints, np.zeros((fk.N_WORK, max(nq, 6)))
 
     def _posture_term(self, factor: DampedFactor, kin: Kinematics) -> np.ndarray | float:
         """(I - J^# J)(-posture_kd dq - posture_kp (q - q_posture)), or 0 when both gains
