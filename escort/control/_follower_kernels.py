@@ -67,80 +67,55 @@ def _product_t(A: np.ndarray, x: np.ndarray, out: np.ndarray, n: int, m: int) ->
 
 
 @kernel
-def _tracking(
-    J: np.ndarray, rows: int, G: np.ndarray, extra2: float, jdot_dq: np.ndarray,
-    q: np.ndarray, dq: np.ndarray, e: np.ndarray, e_dot: np.ndarray, a_d: np.ndarray,
-    domega_d: np.ndarray, use_orientation: bool, Phi: np.ndarray, Phi_dot: np.ndarray,
+def _task_acceleration(
+    rows: int, e: np.ndarray, e_dot: np.ndarray, a_d: np.ndarray, domega_d: np.ndarray,
+    use_orientation: bool, Phi: np.ndarray, Phi_dot: np.ndarray,
     B: tuple[float, float, float, float], Bdot_Phidot: tuple[float, float, float],
-    R: np.ndarray, omega: np.ndarray, omega_e: np.ndarray, posture: np.ndarray,
-    c: np.ndarray, W: np.ndarray,
+    R: np.ndarray, omega: np.ndarray, omega_e: np.ndarray, c: np.ndarray, W: np.ndarray,
 ) -> None:  # fmt: skip
-    """W[U_TRACK] (rows,): the PD (5.11) and the orientation loop (orientation_command);
-    W[DDQ_TRACK] (nq,): J^# (U - Jdot dq) plus, where it adds something, the posture term
-    (I - J^# J) v with v = -posture_kd dq - posture_kp (q - q_posture)."""
-    nq = q.shape[0]
+    """W[U_TRACK] (rows,): the PD (5.11) and the orientation loop (orientation_command)."""
     Ut = W[U_TRACK]
     for i in range(min(rows, 3)):
         Ut[i] = a_d[i] - c[KP] * e[i] - c[KD] * e_dot[i]
-    if use_orientation:
-        cf, sf, ct, st = B
-        u = np.empty(3)  # kpo Phi_e + kdo Phi_e', then R (B u - B' Phi_e')
-        for i in range(3):
-            u[i] = c[KPO] * Phi[i] + c[KDO] * Phi_dot[i]
-        inner = (
-            (-sf * u[1] + cf * ct * u[2]) - Bdot_Phidot[0],
-            (cf * u[1] + sf * ct * u[2]) - Bdot_Phidot[1],
-            (u[0] - st * u[2]) - Bdot_Phidot[2],
-        )
-        a0, a1, a2, e0, e1, e2 = omega[0], omega[1], omega[2], omega_e[0], omega_e[1], omega_e[2]
-        cross = (a1 * e2 - a2 * e1, a2 * e0 - a0 * e2, a0 * e1 - a1 * e0)
-        for i in range(3):
-            rotated = R[i, 0] * inner[0] + R[i, 1] * inner[1] + R[i, 2] * inner[2]
-            Ut[3 + i] = (domega_d[i] - cross[i]) + rotated
-    for i in range(rows):
-        W[RHS, i] = Ut[i] - jdot_dq[i]
-    _product(G, W[RHS], W[Y], rows, rows)
-    _product_t(J, W[Y], W[DDQ_TRACK], nq, rows)
-    pkp, pkd = c[POSTURE_KP], c[POSTURE_KD]
-    if (pkp == 0.0 and pkd == 0.0) or (extra2 == 0.0 and rows == nq):
+    if not use_orientation:
         return
-    for j in range(nq):
-        W[PULL, j] = -pkd * dq[j] - pkp * (q[j] - posture[j])
-    _product(J, W[PULL], W[J_PULL], rows, nq)
-    _product(G, W[J_PULL], W[Y], rows, rows)
-    _product_t(J, W[Y], W[BACK], nq, rows)
-    for j in range(nq):
-        W[DDQ_TRACK, j] = W[DDQ_TRACK, j] + (W[PULL, j] - W[BACK, j])
+    cf, sf, ct, st = B
+    u0 = c[KPO] * Phi[0] + c[KDO] * Phi_dot[0]
+    u1 = c[KPO] * Phi[1] + c[KDO] * Phi_dot[1]
+    u2 = c[KPO] * Phi[2] + c[KDO] * Phi_dot[2]
+    i0 = (-sf * u1 + cf * ct * u2) - Bdot_Phidot[0]
+    i1 = (cf * u1 + sf * ct * u2) - Bdot_Phidot[1]
+    i2 = (u0 - st * u2) - Bdot_Phidot[2]
+    a0, a1, a2, e0, e1, e2 = omega[0], omega[1], omega[2], omega_e[0], omega_e[1], omega_e[2]
+    Ut[3] = (domega_d[0] - (a1 * e2 - a2 * e1)) + (R[0, 0] * i0 + R[0, 1] * i1 + R[0, 2] * i2)
+    Ut[4] = (domega_d[1] - (a2 * e0 - a0 * e2)) + (R[1, 0] * i0 + R[1, 1] * i1 + R[1, 2] * i2)
+    Ut[5] = (domega_d[2] - (a0 * e1 - a1 * e0)) + (R[2, 0] * i0 + R[2, 1] * i1 + R[2, 2] * i2)
 
 
 @kernel
-def _avoiding(
-    J: np.ndarray, rows: int, G: np.ndarray, q: np.ndarray, use_orientation: bool,
-    B: tuple[float, float, float, float], R: np.ndarray, avoiding: bool,
-    extra_position: np.ndarray, has_extra_orientation: bool, extra_orientation: np.ndarray,
-    c: np.ndarray, P: np.ndarray, W: np.ndarray,
+def _avoidance_acceleration(
+    rows: int, use_orientation: bool, B: tuple[float, float, float, float], R: np.ndarray,
+    avoiding: bool, extra_position: np.ndarray, has_extra_orientation: bool,
+    extra_orientation: np.ndarray, W: np.ndarray,
 ) -> None:  # fmt: skip
-    """W[U_AVOID] (rows,) = [W_p + gamma; R B(Phi_e) (F_o + beta)] and W[DDQ_AVOID] (nq,)
-    its J^# (zeros without avoidance terms), plus u_c of the (6.97) field
-    (JointLimitField.__call__; its early zero return far from every limit is the same
-    zeros)."""
-    nq = q.shape[0]
+    """W[U_AVOID] (rows,) = [W_p + gamma; R B(Phi_e) (F_o + beta)] (zeros without
+    avoidance terms)."""
     for i in range(rows):
         W[U_AVOID, i] = extra_position[i] if avoiding and i < 3 else 0.0
-        W[Y, i] = 0.0
     if avoiding and use_orientation and has_extra_orientation:
         cf, sf, ct, st = B
         u0, u1, u2 = extra_orientation[0], extra_orientation[1], extra_orientation[2]
         b0, b1, b2 = -sf * u1 + cf * ct * u2, cf * u1 + sf * ct * u2, u0 - st * u2
         for i in range(3):
             W[U_AVOID, 3 + i] = R[i, 0] * b0 + R[i, 1] * b1 + R[i, 2] * b2
-    if avoiding:
-        _product(G, W[U_AVOID], W[Y], rows, rows)
-    _product_t(J, W[Y], W[DDQ_AVOID], nq, rows)  # zeros without avoidance terms
-    if c[HAS_FIELD] == 0.0:
-        return
+
+
+@kernel
+def _field(q: np.ndarray, c: np.ndarray, P: np.ndarray, W: np.ndarray) -> None:
+    """W[DDQ_AVOID] += u_c of the (6.97) field (JointLimitField.__call__; its early zero
+    return far from every limit is the same zeros)."""
     eta, rho0, d_min, cap = c[ETA], c[RHO0], c[D_MIN], c[MAX_FORCE]
-    for i in range(nq):
+    for i in range(q.shape[0]):
         lo = max(q[i] - P[FIELD_LOWER, i], d_min)
         hi = max(P[FIELD_UPPER, i] - q[i], d_min)
         up = eta * (1.0 / lo - 1.0 / rho0) / (lo * lo) if lo <= rho0 else 0.0
@@ -200,29 +175,6 @@ def _largest_scale(
 
 
 @kernel
-def _scales(M: np.ndarray, h: np.ndarray, c: np.ndarray, P: np.ndarray, W: np.ndarray) -> tuple:
-    """(a, b) of effort.prioritized_torque; W[TRACK], W[AVOID] = M ddq_track, M ddq_avoid."""
-    nq = h.shape[0]
-    _product(M, W[DDQ_TRACK], W[TRACK], nq, nq)
-    _product(M, W[DDQ_AVOID], W[AVOID], nq, nq)
-    a = b = 1.0
-    limited = c[HAS_TORQUE_LIMITS] != 0.0
-    if limited:
-        for j in range(nq):
-            W[BASE, j] = h[j] + W[AVOID, j]
-        a = _largest_scale(W[BASE], W[TRACK], P[TORQUE_LIMIT], P[NEG_TORQUE_LIMIT], nq)
-    if c[HAS_ENVELOPE] != 0.0:
-        for j in range(nq):
-            W[CLIPPED, j] = min(max(W[DDQ_AVOID, j], W[LO, j]), W[HI, j])
-        s = _largest_scale(W[CLIPPED], W[DDQ_TRACK], W[HI], W[LO], nq)
-        if s < a:  # Python's min(a, s)
-            a = s
-    if a == 0.0 and limited:
-        b = _largest_scale(h, W[AVOID], P[TORQUE_LIMIT], P[NEG_TORQUE_LIMIT], nq)
-    return a, b
-
-
-@kernel
 def _sum(
     W: np.ndarray, a: float, b: float, kind: int, out: np.ndarray, n: int, i: int, j: int
 ) -> None:
@@ -237,7 +189,7 @@ def _sum(
 
 
 @kernel
-def task_space_command(
+def task_space_command(  # noqa: C901 (one level of calls: numba re-optimizes each level)
     J: np.ndarray, rows: int, G: np.ndarray, extra2: float, jdot_dq: np.ndarray,
     M: np.ndarray, h: np.ndarray, q: np.ndarray, dq: np.ndarray, e: np.ndarray,
     e_dot: np.ndarray, a_d: np.ndarray, domega_d: np.ndarray, use_orientation: bool,
@@ -258,42 +210,65 @@ def task_space_command(
     command is inside the envelope (the contact fit's test); ``kind`` :data:`SHORTCUT`,
     :data:`PLAIN` or :data:`SCALED`."""
     nq = q.shape[0]
-    _tracking(
-        J, rows, G, extra2, jdot_dq, q, dq, e, e_dot, a_d, domega_d, use_orientation, Phi,
-        Phi_dot, B, Bdot_Phidot, R, omega, omega_e, posture, c, W,
+    _task_acceleration(
+        rows, e, e_dot, a_d, domega_d, use_orientation, Phi, Phi_dot, B, Bdot_Phidot, R, omega,
+        omega_e, c, W,
     )  # fmt: skip
+    for i in range(rows):  # ddq_track = J^# (U - Jdot dq)
+        W[RHS, i] = W[U_TRACK, i] - jdot_dq[i]
+    _product(G, W[RHS], W[Y], rows, rows)
+    _product_t(J, W[Y], W[DDQ_TRACK], nq, rows)
+    pkp, pkd = c[POSTURE_KP], c[POSTURE_KD]
+    if not (pkp == 0.0 and pkd == 0.0) and not (extra2 == 0.0 and rows == nq):
+        for j in range(nq):  # + (I - J^# J) v, v = -posture_kd dq - posture_kp (q - q_posture)
+            W[PULL, j] = -pkd * dq[j] - pkp * (q[j] - posture[j])
+        _product(J, W[PULL], W[J_PULL], rows, nq)
+        _product(G, W[J_PULL], W[Y], rows, rows)
+        _product_t(J, W[Y], W[BACK], nq, rows)
+        for j in range(nq):
+            W[DDQ_TRACK, j] = W[DDQ_TRACK, j] + (W[PULL, j] - W[BACK, j])
     has_torque_limits, has_envelope = c[HAS_TORQUE_LIMITS] != 0.0, c[HAS_ENVELOPE] != 0.0
     kind = SCALED if has_torque_limits or has_envelope else PLAIN
     if not avoiding and kind == PLAIN and c[HAS_LIMITS] == 0.0:
         kind = SHORTCUT
-    else:
-        _avoiding(
-            J, rows, G, q, use_orientation, B, R, avoiding, extra_position,
-            has_extra_orientation, extra_orientation, c, P, W,
+    else:  # ddq_avoid = J^# U_avoid + u_c
+        _avoidance_acceleration(
+            rows, use_orientation, B, R, avoiding, extra_position, has_extra_orientation,
+            extra_orientation, W,
         )  # fmt: skip
+        _product(G, W[U_AVOID], W[Y], rows, rows)
+        _product_t(J, W[Y], W[DDQ_AVOID], nq, rows)
+        if c[HAS_FIELD] != 0.0:
+            _field(q, c, P, W)
     a = b = 1.0
-    if kind == SCALED:
+    if kind == SCALED:  # effort.prioritized_torque
         if has_envelope:
             _bounds(q, dq, c, P, W)
-        a, b = _scales(M, h, c, P, W)
+        _product(M, W[DDQ_TRACK], W[TRACK], nq, nq)
+        _product(M, W[DDQ_AVOID], W[AVOID], nq, nq)
+        if has_torque_limits:
+            for j in range(nq):
+                W[BASE, j] = h[j] + W[AVOID, j]
+            a = _largest_scale(W[BASE], W[TRACK], P[TORQUE_LIMIT], P[NEG_TORQUE_LIMIT], nq)
+        if has_envelope:
+            for j in range(nq):
+                W[CLIPPED, j] = min(max(W[DDQ_AVOID, j], W[LO, j]), W[HI, j])
+            s = _largest_scale(W[CLIPPED], W[DDQ_TRACK], W[HI], W[LO], nq)
+            if s < a:  # Python's min(a, s)
+                a = s
+        if a == 0.0 and has_torque_limits:
+            b = _largest_scale(h, W[AVOID], P[TORQUE_LIMIT], P[NEG_TORQUE_LIMIT], nq)
     _sum(W, a, b, kind, U, rows, U_TRACK, U_AVOID)
-    inside = True
-    limited = False
-    for j in range(nq):
-        if kind == SCALED:
-            x = a * W[DDQ_TRACK, j] + b * W[DDQ_AVOID, j]
+    _sum(W, a, b, kind, ddq, nq, DDQ_TRACK, DDQ_AVOID)
+    limited, inside = False, True
+    if kind == SCALED:
+        for j in range(nq):  # the envelope's clip (limits.enforce)
             tau[j] = h[j] + b * W[AVOID, j] + a * W[TRACK, j]
+            x = ddq[j]
             if has_envelope:
                 inside = inside and x >= W[LO, j] and x <= W[HI, j]
-                clipped = min(max(x, W[LO, j]), W[HI, j])
-                limited = limited or clipped != x
-                W[CLIPPED, j] = clipped
-        else:
-            x = W[DDQ_TRACK, j] + W[DDQ_AVOID, j] if kind == PLAIN else W[DDQ_TRACK, j]
-        ddq[j] = x
-    if limited:
-        for j in range(nq):
-            ddq[j] = W[CLIPPED, j]
+                ddq[j] = min(max(x, W[LO, j]), W[HI, j])
+                limited = limited or ddq[j] != x
     if kind != SCALED or limited:  # tau = M ddq + h
         _product(M, ddq, tau, nq, nq)
         for j in range(nq):
