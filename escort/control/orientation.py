@@ -105,6 +105,27 @@ class OrientationError:
         self.omega = omega
         self.omega_e = omega_e
 
+    @classmethod
+    def _of(
+        cls,
+        Phi: np.ndarray,
+        Phi_dot: np.ndarray,
+        R: np.ndarray,
+        B: tuple[float, float, float, float],
+        Bdot_Phidot: tuple[float, float, float],
+        angle: float,
+        omega: np.ndarray,
+        omega_e: np.ndarray,
+    ) -> OrientationError:
+        """The error with these fields, computed elsewhere (the compiled tracking error,
+        :mod:`escort.control._tracking_kernels`); ``B`` is (cos phi, sin phi, cos theta,
+        sin theta) of Phi_e, ``Bdot_Phidot`` B'(Phi_e) Phi_e'."""
+        self = cls.__new__(cls)
+        self.Phi, self.Phi_dot, self.R = Phi, Phi_dot, R
+        self._B, self._Bdot_Phidot = B, Bdot_Phidot
+        self.angle, self.omega, self.omega_e = angle, omega, omega_e
+        return self
+
     def B_times(self, u: Sequence[float]) -> tuple[float, float, float]:
         """B(Phi_e) u for three floats u (3.46)."""
         cf, sf, ct, st = self._B

@@ -31,7 +31,7 @@ from escort.control.avoidance import AvoidanceOutput
 from escort.control.cbf_qp import FilterOutput
 from escort.control.clear_view import ClearViewOutput
 from escort.control.follower import ControlOutput
-from escort.control.tracking import TrackingError, tracking_error
+from escort.control.tracking import TrackingError, tracking_error_function
 from escort.robots.model import Kinematics
 from escort.sensing.contacts import Sensed
 from escort.sensing.sight import Sight
@@ -110,6 +110,7 @@ class Simulation:
         self.leader, self.reference = parts.leader, parts.reference
         self.avoidance = parts.avoidance
         self.camera = parts.camera
+        self._tracking_error = tracking_error_function()  # its path chosen now
         self.q_f = parts.q0_follower
         self.dq_f = np.zeros(self.follower.nq)
         if self.leader is not None:
@@ -146,7 +147,7 @@ class Simulation:
         law = None if camera is None else camera.law
         if law is not None and camera is not None and camera.aim:
             reference = law.aim(reference, kin, self._aim_target(leader))
-        error = tracking_error(kin, reference)
+        error = self._tracking_error(kin, reference)
         sensed = avoidance = barrier = None
         parts = self.avoidance
         if parts is not None:
