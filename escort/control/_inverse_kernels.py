@@ -52,15 +52,6 @@ def cholesky(A: np.ndarray, shift: float, L: np.ndarray) -> bool:
 
 
 @kernel
-def _row_dot(J: np.ndarray, i: int, j: int) -> float:
-    """Row i of J times row j."""
-    v = 0.0
-    for k in range(J.shape[1]):
-        v += J[i, k] * J[j, k]
-    return v
-
-
-@kernel
 def damped_factor(
     J: np.ndarray,
     damping: float,
@@ -81,7 +72,11 @@ def damped_factor(
     rows = J.shape[0]
     for i in range(rows):
         for j in range(i + 1):
-            gram[i, j] = gram[j, i] = _row_dot(J, i, j)
+            v = 0.0
+            for k in range(J.shape[1]):
+                v += J[i, k] * J[j, k]
+            gram[i, j] = v
+            gram[j, i] = v
     extra2 = 0.0
     region2 = region * region
     if region > 0.0 and extra > 0.0:
