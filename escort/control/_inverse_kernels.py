@@ -13,7 +13,7 @@
 - the inverse comes from the Cholesky factor L L^T = J J^T + mu I, as L^-T L^-1 (numpy's
   ``inv`` eliminates with pivoting instead): both are backward stable, the two agree to
   about cond 1e-16 relative. Where the factor does not exist (mu = 0 and J singular to
-  rounding) the caller takes numpy's ``inv``, which also raises where the reference does.
+  rounding) the caller takes the reference's way, which also raises where it raises.
 
 The kernels allocate nothing: the caller hands them their scratch and output arrays (it
 keeps their compile time short).

@@ -360,7 +360,6 @@ class TaskSpaceController(FollowerController):
         rows, demand = avoidance.contact_rows, avoidance.contact_demand
         if rows is None or demand is None:
             return out
-        nq = len(q)
         bounds = (work[fk.LO, :nq].copy(), work[fk.HI, :nq].copy())
         ddq_track, ddq_avoid = work[fk.DDQ_TRACK, :nq].copy(), work[fk.DDQ_AVOID, :nq].copy()
         fitted = self._fit(kin, rows, demand, a, ddq_track, ddq_avoid, bounds)

@@ -127,7 +127,9 @@ class DampedInverse:
     def of(self, J: np.ndarray) -> DampedFactor:
         """The damped inverse of a Jacobian ``J`` (rows, nq) (not cached)."""
         if self._fast:
-            return self._of_fast(J)
+            fast = self._of_fast(J)
+            if fast is not None:
+                return fast
         gram = J @ J.T
         extra2 = 0.0
         if self.variable:
@@ -135,8 +137,10 @@ class DampedInverse:
         mu = self.damping * self.damping + extra2
         return DampedFactor(J, np.linalg.inv(gram + mu * self._identity), mu, extra2)
 
-    def _of_fast(self, J: np.ndarray) -> DampedFactor:
-        """:meth:`of` by the compiled kernel (:mod:`escort.control._inverse_kernels`)."""
+    def _of_fast(self, J: np.ndarray) -> DampedFactor | None:
+        """:meth:`of` by the compiled kernel (:mod:`escort.control._inverse_kernels`); None
+        where J J^T + mu I has no Cholesky factor (no damping and J singular to rounding:
+        the reference's ``inv`` decides, and raises where it does)."""
         region, extra = (self.region, self.extra) if self.variable else (0.0, 0.0)
         rows = len(J)
         gram, L, X = np.empty((rows, rows)), np.empty((rows, rows)), np.empty((rows, rows))
@@ -145,6 +149,4 @@ class DampedInverse:
         if status == _inverse_kernels.NEEDS_EIGENVALUE:  # inside the damping's region
             sigma2_min = float(np.linalg.eigvalsh(gram)[0])
             mu, extra2, status = kernel(J, *args, sigma2_min, gram, L, X)
-        if status == _inverse_kernels.NOT_POSITIVE:  # singular to rounding, without damping
-            return DampedFactor(J, np.linalg.inv(gram + mu * np.eye(rows)), mu, extra2)
-        return DampedFactor(J, X, mu, extra2)
+        return DampedFactor(J, X, mu, extra2) if status == _inverse_kernels.DONE else None
