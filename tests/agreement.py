@@ -39,8 +39,12 @@ def numeric_leaves(value: object, path: str = "step") -> Iterator[tuple[str, np.
                 yield from numeric_leaves(getattr(value, name, None), f"{path}.{name}")
 
 
-def disagreements(fast: object, reference: object) -> list[str]:
-    """The outputs where the two differ by more than :data:`TOL` (relative)."""
+def disagreements(
+    fast: object, reference: object, conditioning: dict[str, float] | None = None
+) -> list[str]:
+    """The outputs where the two differ by more than :data:`TOL` (relative), times the
+    ``conditioning`` given for an output: the condition number of an output that amplifies
+    its inputs' rounding (a direction normalized from a small difference of large terms)."""
     out = []
     ref_leaves = dict(numeric_leaves(reference))
     fast_leaves = dict(numeric_leaves(fast))
@@ -62,6 +66,7 @@ def disagreements(fast: object, reference: object) -> list[str]:
         if not finite.any():
             continue
         scale = max(1.0, float(np.max(np.abs(a[finite]))))
+        scale *= (conditioning or {}).get(key, 1.0)
         err = float(np.max(np.abs(a[finite] - b[finite])))
         if err > TOL * scale:
             out.append(f"{key}: {err:.3g} > {TOL:g} x {scale:.3g}")

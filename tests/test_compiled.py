@@ -17,7 +17,7 @@ from agreement import disagreements
 
 from escort import compiled
 from escort.experiments.compare import with_method
-from escort.sim.loop import Simulation
+from escort.sim.loop import Simulation, Step
 from escort.sim.scenario import load_scenario, shipped_scenarios
 
 SCENARIOS = sorted(shipped_scenarios())
@@ -41,6 +41,23 @@ def _twins(name: str, method: str = "field") -> tuple[Simulation, Simulation]:
     with compiled.reference_path():
         reference = Simulation(scenario)
     return fast, reference
+
+
+def conditioning(step: Step) -> dict[str, float]:
+    """The barrier QP's logged direction n = W_p / |W_p|, W = J (ddq - ddq_0) (and the
+    projector I - n n^T), amplifies the rounding of ddq and ddq_0 by |J| |ddq| / |W_p|: a
+    QP that changes ddq mostly in the null space leaves a small W_p (8e-6 m/s^2 where
+    |ddq| = 23 rad/s^2 in panda-escape-at-rated-speed)."""
+    if step.barrier is None or step.avoidance is None:
+        return {}
+    W = float(np.linalg.norm(step.avoidance.W[:3]))
+    if W <= 1e-12:
+        return {}
+    terms = np.linalg.norm(step.kin.J[:3], 2) * (
+        np.linalg.norm(step.control.ddq) + np.linalg.norm(step.avoidance.joint_force)
+    )
+    kappa = max(1.0, float(terms) / W)
+    return {"step.avoidance.normal": kappa, "step.avoidance.projector": kappa}
 
 
 def _set_state(sim: Simulation, state: dict[str, np.ndarray]) -> None:
@@ -96,7 +113,8 @@ def test_both_paths_compute_the_same_step(name: str, method: str) -> None:
         for k in range(4):
             step_ref = reference.step(k)
             step_fast = fast.step(k)
-            problems += [f"trial {trial} step {k}: {p}" for p in disagreements(step_fast, step_ref)]
+            found = disagreements(step_fast, step_ref, conditioning(step_ref))
+            problems += [f"trial {trial} step {k}: {p}" for p in found]
             reference.advance(step_ref)
             _set_state(fast, {key: getattr(reference, key) for key in state})
     assert not problems, "\n".join(problems[:20])
