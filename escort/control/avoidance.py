@@ -35,6 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from escort import compiled
+from escort.control import _avoidance_kernels
 from escort.control.inverse import DampedInverse
 from escort.control.orientation import OrientationError
 from escort.control.projection import ProjectorHistory, free_space_projector, gamma
@@ -113,6 +115,12 @@ class Avoidance:
         self.orientation_loop = orientation_loop
         self.position_history = ProjectorHistory(dt)
         self.orientation_history = ProjectorHistory(dt)
+        # the compiled path (escort.compiled), for the fields the kernels know
+        self._params = field.kernel_params() if compiled.active() else None
+        # stand-ins for the kernel's unused arguments (writable: numba types read-only apart)
+        self._dummy = np.zeros((self.rows, self.rows)), np.zeros((self.rows, 0)), np.zeros(0)
+        self._no_orientation = np.zeros(3), np.eye(3)
+        self._idle: dict[bool, AvoidanceOutput] = {}  # the outputs without contacts
 
     def compute(
         self,
@@ -125,6 +133,8 @@ class Avoidance:
         tracking error. ``nominal()`` gives the follower law's joint acceleration without
         avoidance (nq,) [rad/s^2]; a field that uses the pairs' closing accelerations (the
         implicit time-to-collision field) calls it when there are contacts."""
+        if self._params is not None:
+            return self._compute_fast(kin, contacts, error, nominal)
         Jp = self._point_jacobians(kin, contacts) if self.whole_robot else None
         # (P, nq) J_p^T n: each contact's normal row, for its mobility and the contact fit
         normal_rows = None if Jp is None else np.einsum("pij,pi->pj", Jp, contacts.normal)
@@ -164,6 +174,99 @@ class Avoidance:
             contact_rows=rows if len(rows) else None,
             contact_demand=(F * mobility)[pushing] if len(rows) else None,
         )
+
+    def _compute_fast(
+        self,
+        kin: Kinematics,
+        contacts: Contacts,
+        error: TrackingError,
+        nominal: Callable[[], np.ndarray] | None,
+    ) -> AvoidanceOutput:
+        """:meth:`compute` by one kernel (escort.control._avoidance_kernels); gamma and beta
+        and the end effector's projector of several normals as the reference computes them."""
+        assert self._params is not None
+        P = len(contacts.distance)
+        orientation = error.orientation if self.orientation_loop else None
+        with_o = orientation is not None and self.whole_robot
+        if P == 0 and not self.use_gamma:
+            idle = self._idle.get(with_o)
+            if idle is not None and len(idle.joint_force) == len(kin.q):
+                return idle
+        G, Jr, ddq = self._dummy
+        if self.whole_robot and P:
+            factor = self.inverse.factor(kin)
+            G, Jr = factor.gram_inverse, factor.J
+        use_closing = self.field.uses_closing and nominal is not None and P > 0
+        if use_closing:
+            assert nominal is not None
+            ddq = nominal()
+        kernels = _avoidance_kernels
+        no_o = self._no_orientation
+        Phi, R = (orientation.Phi, orientation.R) if with_o else no_o  # type: ignore[union-attr]
+        W, joint_force, F, rows, demand, W_p, n, P_, F_o = kernels.avoidance_terms(
+            kin.joint_jacobians,
+            kin.robot.capsule_support,
+            kin.J,
+            Jr,
+            G,
+            contacts.distance,
+            contacts.d_dot,
+            contacts.normal,
+            contacts.point,
+            contacts.capsule,
+            self._params,
+            ddq,
+            kin.jdot_dq,
+            use_closing,
+            self.whole_robot,
+            with_o,
+            Phi,
+            R,
+        )
+        if self.whole_robot and len(rows):
+            W[: self.rows] = self.inverse.factor(kin).transpose_solve(joint_force)
+            W_p, n, P_, F_o = kernels.finish(W, contacts.normal, True, with_o, Phi, R)
+        if not self.whole_robot and P > 1:
+            P_ = free_space_projector(contacts.normal)
+        g = beta = _ZERO3
+        extra_orientation = F_o if with_o else None
+        if self.use_gamma:
+            pushing = F > 0.0
+            key = tuple((contacts.key[pushing] if self.whole_robot else contacts.key).tolist())
+            P_dot, P_ddot = self.position_history.update(P_, key)
+            g = gamma(
+                P_,
+                P_dot,
+                P_ddot if self.gamma_acceleration else None,
+                error.e,
+                error.e_dot,
+                self.kd,
+            )
+            W_p = W_p + g
+            if with_o:
+                assert orientation is not None
+                extra_orientation, beta = self._orientation_terms(orientation, W, key)
+        out = AvoidanceOutput(
+            extra_position=W_p,
+            extra_orientation=extra_orientation,
+            W=W,
+            gamma=g,
+            beta=beta,
+            projector=P_,
+            normal=n,
+            force=F,
+            joint_force=joint_force,
+            contact_rows=rows if len(rows) else None,
+            contact_demand=demand if len(rows) else None,
+        )
+        if P == 0 and not self.use_gamma:
+            # Without contacts the terms are constants (zeros, P = I): kept, read-only, and
+            # handed out again at every such step instead of being computed anew.
+            for a in out:
+                if isinstance(a, np.ndarray):
+                    a.setflags(write=False)
+            self._idle[with_o] = out
+        return out
 
     @staticmethod
     def _point_jacobians(kin: Kinematics, contacts: Contacts) -> np.ndarray:

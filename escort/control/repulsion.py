@@ -112,6 +112,22 @@ class RepulsiveField(ABC):
     def magnitude(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         """The field's formula for d >= d_min."""
 
+    def kernel_params(self) -> np.ndarray | None:
+        """The field's constants for the compiled fast path (laid out as
+        :mod:`escort.control._repulsion_kernels` reads them), or None: a field the kernels do
+        not know (the avoidance law then calls it)."""
+        return None
+
+    def _base_params(self, kind: float) -> np.ndarray:
+        from escort.control import _repulsion_kernels as rk
+
+        p = np.zeros(rk.N_PARAMS)
+        p[rk.P_KIND], p[rk.P_ETA], p[rk.P_D_MIN] = kind, self.eta, self.d_min
+        if self.max_force is not None:
+            p[rk.P_HAS_CAP], p[rk.P_MAX_FORCE] = 1.0, self.max_force
+        p[rk.P_MOBILITY_FLOOR], p[rk.P_MAX_RATE] = MOBILITY_FLOOR, MAX_RATE
+        return p
+
 
 class DistanceField(RepulsiveField):
     """F = eta (1/d - 1/rho0) / d^2 for d <= rho0, else 0 (5.1); eta [m^4/s^2], rho0 [m]."""
@@ -125,6 +141,15 @@ class DistanceField(RepulsiveField):
     def magnitude(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         inv = 1.0 / d
         return np.where(d <= self.rho0, self.eta * (inv - 1.0 / self.rho0) * inv * inv, 0.0)
+
+    def kernel_params(self) -> np.ndarray | None:
+        from escort.control import _repulsion_kernels as rk
+
+        if type(self) is not DistanceField:  # a subclass may change the formula
+            return None
+        p = self._base_params(rk.KIND_DISTANCE)
+        p[rk.P_RHO0] = self.rho0
+        return p
 
 
 #: Closing rates [1/s] beyond this are this (F stays finite: eta r^3 <= eta 1e300).
@@ -258,6 +283,29 @@ class TimeToCollisionField(RepulsiveField):
 
     def magnitude(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         return self._of_rate(_rate(d_dot, d))
+
+    def kernel_params(self) -> np.ndarray | None:
+        from escort.control import _repulsion_kernels as rk
+
+        guard = self.guard
+        if type(self) is not TimeToCollisionField or (
+            guard is not None and type(guard) is not DistanceField
+        ):
+            return None
+        p = self._base_params(rk.KIND_TTC)
+        p[rk.P_T0] = self.t0
+        if self.discretization == "implicit" and self.dt is not None:
+            p[rk.P_IMPLICIT], p[rk.P_DT] = 1.0, self.dt
+        if self.reach is not None:
+            p[rk.P_HAS_REACH], p[rk.P_REACH] = 1.0, self.reach
+        if guard is not None:
+            p[rk.P_HAS_GUARD] = 1.0
+            p[rk.P_GUARD_ETA], p[rk.P_GUARD_RHO0], p[rk.P_GUARD_D_MIN] = (
+                guard.eta,
+                guard.rho0,
+                guard.d_min,
+            )
+        return p
 
 
 def distance_equilibrium(field: DistanceField, kp: float, gap: float) -> float:
