@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from escort import compiled
 from escort.robots.model import Kinematics, Robot
+from escort.sensing import _link_kernels
 
 __all__ = ["FollowerBodies"]
 
@@ -37,11 +39,18 @@ class FollowerBodies:
         self.capsule = np.arange(self.K) if whole_robot else np.array([-1])
         self._point_segment = np.zeros((1, 2, 3))
         self._point_velocity = np.zeros((1, 2, 3))
+        self._fast = compiled.active()
+        self._support = robot.capsule_support
 
     def segments(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         """(segments, end-point velocities), both (K, 2, 3) [m, m/s]: the capsule axes, or
         the tool point as a segment of zero length."""
         if self.whole_robot:
+            if self._fast:
+                v = _link_kernels.capsule_velocities(
+                    kin.joint_jacobians, kin.dq, self._support, kin.capsules
+                )
+                return kin.capsules, v
             return kin.capsules, kin.capsule_velocities()
         seg, vel = self._point_segment, self._point_velocity
         seg[0, 0] = seg[0, 1] = kin.x

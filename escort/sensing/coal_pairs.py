@@ -24,10 +24,12 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
 from escort.errors import EscortError, ScenarioError
 from escort.geometry import Obstacle
 from escort.geometry.exact import to_coal
 from escort.robots.model import Kinematics, Robot
+from escort.sensing import _link_kernels
 from escort.sensing.bodies import FollowerBodies
 from escort.sensing.contacts import Contacts, PairBlock
 from escort.spatial import MovingFrame, cross3
@@ -157,6 +159,14 @@ class CoalPairs:
         # references into GeometryData's result vector (valid while geometry_data lives)
         self._results = list(self.geometry_data.distanceResults)
         self._distances = np.empty(len(self._results))
+        # The compiled path (escort.compiled, escort.sensing._link_kernels): without
+        # environment obstacles every pair is a capsule (or the tool sphere) against a
+        # capsule, which coal measures in closed form; the kernels use the same formulas.
+        self.fast = compiled.active() and self.M == 0
+        self.sphere = not bodies.whole_robot
+        self._leader_support = leader.capsule_support if leader is not None else None
+        self._no_leader = np.zeros((0, 2, 3)), np.zeros((6, 0)), np.zeros(0), np.zeros((0, 0), bool)
+        self._leader_radii = self.leader_radii if leader is not None else np.zeros(0)
 
     # ---- construction -----------------------------------------------------------------------
 
@@ -285,9 +295,26 @@ class CoalPairs:
         tool point twice) and their end-point velocities; ``leader`` the leader's
         :class:`~escort.robots.model.Kinematics` (None without leader capsules).
         """
+        if self.fast and (leader is not None or not self.Kl):
+            out = _link_kernels.measure_links(
+                segments, velocities, self.radii, self.sphere, *self.leader_arrays(leader),
+                self._leader_radii, self.self_pairs, self.sensing_range,
+            )  # fmt: skip
+            own = Contacts(*out[5:]) if len(out[5]) else None
+            return PairBlock(*out[:5]), own
         d = self.compute(t, q_follower, None if leader is None else leader.q)
         block = self._other_bodies(d, segments, velocities, leader)
         return block, self._self_contacts(d, segments, velocities)
+
+    def leader_arrays(
+        self, leader: Kinematics | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The leader's capsules (Kl, 2, 3), world joint Jacobian, dq and capsule support for
+        the kernels (empty without leader capsules)."""
+        if leader is None or not self.Kl:
+            return self._no_leader
+        assert self._leader_support is not None
+        return leader.capsules, leader.joint_jacobians, leader.dq, self._leader_support
 
     def _other_bodies(
         self,

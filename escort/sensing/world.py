@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from escort import compiled
 from escort.geometry import Obstacle
 from escort.robots.model import Kinematics, Robot
+from escort.sensing import _link_kernels
 from escort.sensing.bodies import FollowerBodies
 from escort.sensing.coal_pairs import CoalPairs
 from escort.sensing.contacts import Contacts, PairBlock, Sensed
@@ -85,6 +87,11 @@ class World:
             )
         self.n_columns = M + self.Kl
         self._contact_rows = None
+        # the compiled path (escort.sensing._link_kernels): links, join and contacts in one call
+        self._fast = compiled.active() and (self.links is None or self.links.fast)
+        self._no_environment = self._empty_block()
+        self._no_pairs = np.zeros((0, 2), dtype=int)
+        self._no_leader = np.zeros((0, 2, 3)), np.zeros((6, 0)), np.zeros(0), np.zeros((0, 0), bool)
 
     @property
     def n_obstacles(self) -> int:
@@ -92,6 +99,8 @@ class World:
 
     def sense(self, t: float, kin: Kinematics, kin_leader: Kinematics | None) -> Sensed:
         """This step's measurement at time ``t`` [s] (module docstring)."""
+        if self._fast:
+            return self._sense_fast(t, kin, kin_leader)
         seg, vel = self.bodies.segments(kin)
         blocks = []
         sensor = self.environment_sensor
@@ -115,6 +124,25 @@ class World:
         if self_contacts is not None:
             contacts = Contacts.join([contacts, self_contacts])
         return Sensed(contacts, pairs, active)
+
+    def _sense_fast(self, t: float, kin: Kinematics, kin_leader: Kinematics | None) -> Sensed:
+        """:meth:`sense` with the links, the join and the contacts in one kernel call."""
+        bodies = self.bodies
+        seg, vel = bodies.segments(kin)
+        sensor = self.environment_sensor
+        env = self._no_environment if sensor is None else sensor.measure(t, kin, seg, vel)
+        links = self.links
+        if links is None:
+            leader, radii_l, pairs = self._no_leader, self._no_leader[2], self._no_pairs
+        else:
+            leader = links.leader_arrays(kin_leader if self.Kl else None)
+            radii_l, pairs = links._leader_radii, links.self_pairs
+        out = _link_kernels.sense(
+            *env, seg, vel, bodies.radii, not bodies.whole_robot,
+            *leader, radii_l, pairs, self.sensing_range,
+            bodies.capsule,
+        )  # fmt: skip
+        return Sensed(Contacts(*out[6:]), PairBlock(*out[:5]), out[5])
 
     def _contacts(self, pairs: PairBlock, active: np.ndarray) -> Contacts:
         """The active pairs of the block as contacts (one per pair, row-major)."""
