@@ -28,7 +28,7 @@ from typing import Any, TypeVar, cast
 
 import numba
 
-__all__ = ["active", "kernel", "reference_path"]
+__all__ = ["active", "helper", "kernel", "reference_path"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -55,3 +55,10 @@ def reference_path() -> Iterator[None]:
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a cached nopython kernel (lazily, at its first call)."""
     return cast(F, numba.njit(cache=True, error_model="numpy", fastmath=False)(fn))
+
+
+def helper(fn: F) -> F:
+    """A kernel's helper, inlined into every kernel that calls it (numba's IR inlining)
+    rather than compiled as a function of its own: the cold start pays for one compilation
+    per kernel, not one per helper and signature."""
+    return cast(F, numba.njit(inline="always", error_model="numpy", fastmath=False)(fn))

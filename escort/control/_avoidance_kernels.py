@@ -16,11 +16,11 @@ import math
 
 import numpy as np
 
-from escort.compiled import kernel
+from escort.compiled import helper, kernel
 from escort.control._repulsion_kernels import field_magnitudes
 
 
-@kernel
+@helper
 def point_jacobians(
     Jj: np.ndarray,
     support: np.ndarray,
@@ -55,7 +55,7 @@ def point_jacobians(
     return Jp
 
 
-@kernel
+@helper
 def _transpose_solve(Jr: np.ndarray, G: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
     """out[:rows] = (J J^T + mu I)^-1 J tau (5.33), with ``G`` the damped Gram inverse."""
     rows, nq = Jr.shape
@@ -72,7 +72,7 @@ def _transpose_solve(Jr: np.ndarray, G: np.ndarray, tau: np.ndarray, out: np.nda
         out[i] = s
 
 
-@kernel
+@helper
 def _normal_rows(Jp: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """(P, nq) J_p^T n of each contact."""
     P, nq = Jp.shape[0], Jp.shape[2]
@@ -85,7 +85,7 @@ def _normal_rows(Jp: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return rows
 
 
-@kernel
+@helper
 def _closing(
     J: np.ndarray,
     Jp: np.ndarray,
@@ -119,7 +119,7 @@ def _closing(
     return closing
 
 
-@kernel
+@helper
 def _orientation_force(W: np.ndarray, Phi: np.ndarray, R: np.ndarray) -> np.ndarray:
     """F_o = B(Phi_e)^-1 R^T W_o (5.34), B^-1 written out as OrientationError does."""
     v0 = R[0, 0] * W[3] + R[1, 0] * W[4] + R[2, 0] * W[5]
@@ -135,7 +135,7 @@ def _orientation_force(W: np.ndarray, Phi: np.ndarray, R: np.ndarray) -> np.ndar
     return F_o
 
 
-@kernel
+@helper
 def _push(
     J: np.ndarray,
     Jp: np.ndarray,
@@ -149,7 +149,9 @@ def _push(
     the whole robot's joint force sum_p J_p^T F_p n_p (W is the caller's, 5.33), or the end
     effector's W_p = sum F n (5.19) with joint force J_v^T W_p."""
     P, nq = len(F), J.shape[1]
-    n_push = int(np.sum(F > 0.0))
+    n_push = 0
+    for p in range(P):
+        n_push += F[p] > 0.0
     rows = np.empty((n_push, nq))
     demand = np.empty(n_push)
     W = np.zeros(6)
@@ -163,7 +165,8 @@ def _push(
                 f = F[p] * normal[p, i]
                 for j in range(nq):
                     joint_force[j] += Jp[p, i, j] * f
-            rows[k] = normal_rows[p]
+            for j in range(nq):
+                rows[k, j] = normal_rows[p, j]
         else:
             for i in range(3):
                 W[i] += F[p] * normal[p, i]
@@ -179,7 +182,7 @@ def _push(
     return W, joint_force, rows, demand
 
 
-@kernel
+@helper
 def _normal_and_projector(
     W: np.ndarray, normal: np.ndarray, whole_robot: bool
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -191,7 +194,9 @@ def _normal_and_projector(
     if norm > 0.0:
         for i in range(3):
             n[i] = W[i] / norm
-    projector = np.eye(3)
+    projector = np.zeros((3, 3))
+    for i in range(3):
+        projector[i, i] = 1.0
     u = n
     nn = 1.0
     if not whole_robot:
@@ -219,7 +224,10 @@ def finish(
     """(W_p, n, projector, F_o) from the mapped repulsion W (6,): the terms after (5.33)."""
     n, projector = _normal_and_projector(W, normal, whole_robot)
     F_o = _orientation_force(W, Phi, R) if orientation else np.zeros(3)
-    return W[:3].copy(), n, projector, F_o
+    W_p = np.empty(3)
+    for i in range(3):
+        W_p[i] = W[i]
+    return W_p, n, projector, F_o
 
 
 @kernel
@@ -272,7 +280,9 @@ def avoidance_terms(
     or more contacts the projector is left to the caller too (the reference's SVD).
     """
     P, nq = len(distance), J.shape[1]
-    mobility = np.ones(P)
+    mobility = np.empty(P)
+    for p in range(P):
+        mobility[p] = 1.0
     Jp = np.empty((0, 3, nq))
     normal_rows = np.empty((0, nq))
     if whole_robot:
@@ -281,7 +291,10 @@ def avoidance_terms(
         v = np.empty(Jr.shape[0])
         for p in range(P):
             _transpose_solve(Jr, G, normal_rows[p], v)
-            mobility[p] = np.sum(v * v)
+            m = 0.0
+            for i in range(len(v)):
+                m += v[i] * v[i]
+            mobility[p] = m
     closing = np.zeros(P)
     if use_closing and P:
         closing = _closing(J, Jp, ddq, jdot_dq, normal, capsule, whole_robot)

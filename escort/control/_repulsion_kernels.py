@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from escort.compiled import kernel
+from escort.compiled import helper, kernel
 
 # Layout of a field's parameter array (kernel_params).
 P_KIND, P_ETA, P_D_MIN, P_HAS_CAP, P_MAX_FORCE = 0, 1, 2, 3, 4
@@ -28,7 +28,7 @@ N_PARAMS = 17
 KIND_DISTANCE, KIND_TTC = 0.0, 1.0
 
 
-@kernel
+@helper
 def npmax(x: float, y: float) -> float:
     """np.maximum of two floats (NaN if either is)."""
     if x >= y or x != x:
@@ -36,7 +36,7 @@ def npmax(x: float, y: float) -> float:
     return y
 
 
-@kernel
+@helper
 def npmin(x: float, y: float) -> float:
     """np.minimum of two floats (NaN if either is)."""
     if x <= y or x != x:
@@ -44,7 +44,7 @@ def npmin(x: float, y: float) -> float:
     return y
 
 
-@kernel
+@helper
 def distance_magnitude(eta: float, rho0: float, d: float) -> float:
     """(5.1) at a floored distance d [m]: eta (1/d - 1/rho0) / d^2 within rho0, else 0."""
     inv = 1.0 / d
@@ -53,7 +53,7 @@ def distance_magnitude(eta: float, rho0: float, d: float) -> float:
     return 0.0
 
 
-@kernel
+@helper
 def _of_rate(eta: float, t0: float, rate: float) -> float:
     """(5.4) written with the closing rate r = 1 / T_c: eta (r - 1/T0) r^2 for r >= 1/T0."""
     if rate >= 1.0 / t0:
@@ -61,13 +61,13 @@ def _of_rate(eta: float, t0: float, rate: float) -> float:
     return 0.0
 
 
-@kernel
+@helper
 def _cap(fp: np.ndarray, mobility: float) -> float:
     """max_force / max(mu, floor) (the caller checks that the field has a cap)."""
     return fp[P_MAX_FORCE] / npmax(mobility, fp[P_MOBILITY_FLOOR])
 
 
-@kernel
+@helper
 def _implicit_rates(fp: np.ndarray, r0: np.ndarray, c: np.ndarray) -> None:
     """The implicit step's closing rates, in place of ``r0``: Newton's method on
     eta c r^2 (r - 1/T0) + r - r0 = 0 for the pushing pairs, all of them iterated until

@@ -119,7 +119,8 @@ class Avoidance:
         self._params = field.kernel_params() if compiled.active() else None
         # stand-ins for the kernel's unused arguments (writable: numba types read-only apart)
         self._dummy = np.zeros((self.rows, self.rows)), np.zeros((self.rows, 0)), np.zeros(0)
-        self._no_orientation = np.zeros(3), np.eye(3)
+        # (R a strided view, as the tool's R = T[:3, :3] is: one compiled signature)
+        self._no_orientation = np.zeros(3), np.eye(4)[:3, :3]
         self._idle: dict[bool, AvoidanceOutput] = {}  # the outputs without contacts
 
     def compute(

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from escort.compiled import kernel
+from escort.compiled import helper, kernel
 
 #: coal's threshold on squared segment lengths and on the parallel determinant.
 COAL_EPSILON = np.finfo(float).eps * 100
@@ -37,12 +37,13 @@ SELF_KEY, SELF_OTHER_SIDE = 10**6, 10**5
 
 @kernel
 def capsule_velocities(
-    Jj: np.ndarray, dq: np.ndarray, support: np.ndarray, capsules: np.ndarray
+    Jj: np.ndarray, dq: np.ndarray, support: np.ndarray, capsules: np.ndarray, K: int
 ) -> np.ndarray:
-    """(K, 2, 3) [m/s] velocities of the capsules' end points (Kinematics.capsule_velocities):
-    each capsule moves with the twist [v_O; omega] = sum of its supporting joint Jacobian
-    columns times dq (world axes, at the world origin); an end point p at v_O + omega x p."""
-    K, nq = support.shape
+    """(K, 2, 3) [m/s] velocities of the first K capsules' end points
+    (Kinematics.capsule_velocities): each capsule moves with the twist [v_O; omega] = sum of
+    its supporting joint Jacobian columns times dq (world axes, at the world origin); an end
+    point p at v_O + omega x p."""
+    nq = support.shape[1]
     out = np.empty((K, 2, 3))
     tw = np.empty(6)
     for k in range(K):
@@ -61,6 +62,21 @@ def capsule_velocities(
 
 
 @kernel
+def segments(
+    Jj: np.ndarray, dq: np.ndarray, support: np.ndarray, capsules: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """FollowerBodies.segments of the whole robot: a contiguous copy of the capsules
+    (K, 2, 3) [m] and their end points' velocities [m/s] (:func:`capsule_velocities`)."""
+    K = capsules.shape[0]
+    seg = np.empty((K, 2, 3))
+    for k in range(K):
+        for e in range(2):
+            for i in range(3):
+                seg[k, e, i] = capsules[k, e, i]
+    return seg, capsule_velocities(Jj, dq, support, capsules, K)
+
+
+@helper
 def _clamped(num: float, den: float) -> float:
     """coal's clamped_linear parameter: num / den within [0, 1] (0 and 1 exactly at and past
     the ends)."""
@@ -71,7 +87,7 @@ def _clamped(num: float, den: float) -> float:
     return num / den
 
 
-@kernel
+@helper
 def _at(a: np.ndarray, b: np.ndarray, s: float, out: np.ndarray) -> None:
     """out = a + s (b - a), with coal's exact end points a + d for s = 1 and a for s = 0."""
     for i in range(3):
@@ -232,104 +248,139 @@ def _rate(
 
 
 @kernel
-def leader_block(
+def measure_pairs(
     seg: np.ndarray,
     vel: np.ndarray,
     radii: np.ndarray,
     sphere: bool,
-    caps_l: np.ndarray,
-    vel_l: np.ndarray,
-    radii_l: np.ndarray,
+    pairs: np.ndarray,
     sensing_range: float,
-    distance: np.ndarray,
-    d_dot: np.ndarray,
-    normal: np.ndarray,
-    robot_point: np.ndarray,
-    other_point: np.ndarray,
-    col0: int,
-) -> None:
-    """The (K, Kl) pairs of the follower's bodies and the leader's capsules into columns
-    col0.. of the dense arrays (CoalPairs._other_bodies): beyond the sensing range +inf with
-    zero rate, normal and witnesses. ``sphere``: the one body is the tool sphere at
-    seg[0, 0]."""
-    K, Kl = seg.shape[0], caps_l.shape[0]
-    w1 = np.empty(3)
-    w2 = np.empty(3)
-    n = np.empty(3)
-    for b in range(K):
-        for k in range(Kl):
-            col = col0 + k
-            if sphere:
-                d, c0, c1, c2 = sphere_capsule(seg[b, 0], radii[b], caps_l[k], radii_l[k], w1, w2)
-            else:
-                d, c0, c1, c2 = capsule_pair(seg[b], radii[b], caps_l[k], radii_l[k], w1, w2)
-            if not d <= sensing_range:
-                distance[b, col] = np.inf
-                d_dot[b, col] = 0.0
-                for i in range(3):
-                    normal[b, col, i] = 0.0
-                    robot_point[b, col, i] = 0.0
-                    other_point[b, col, i] = 0.0
-                continue
-            _witness_normal(d, w1, w2, c0, c1, c2, n)
-            distance[b, col] = d
-            d_dot[b, col] = _rate(
-                seg[b], vel[b], radii[b], w1, caps_l[k], vel_l[k], radii_l[k], w2, n
-            )
-            for i in range(3):
-                normal[b, col, i] = n[i]
-                robot_point[b, col, i] = w1[i]
-                other_point[b, col, i] = w2[i]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs (P, 2) of bodies i, j of ``seg``, ``vel`` (N, 2, 3) with ``radii`` (N,)
+    (``sphere``: body 0 is the tool sphere at seg[0, 0]): (distance (P,) [m], normal from j
+    to i (P, 3), witness on i (P, 3), witness on j (P, 3), rate (P,) [m/s]). Witnesses,
+    normals and rates of pairs beyond the sensing range are left zero, as CoalPairs reads
+    back only the near ones."""
+    P = pairs.shape[0]
+    distance = np.empty(P)
+    normal = np.zeros((P, 3))
+    w1 = np.zeros((P, 3))
+    w2 = np.zeros((P, 3))
+    rate = np.zeros(P)
+    for p in range(P):
+        i, j = pairs[p, 0], pairs[p, 1]
+        if sphere and i == 0:
+            d, c0, c1, c2 = sphere_capsule(seg[i, 0], radii[i], seg[j], radii[j], w1[p], w2[p])
+        else:
+            d, c0, c1, c2 = capsule_pair(seg[i], radii[i], seg[j], radii[j], w1[p], w2[p])
+        distance[p] = d
+        if not d <= sensing_range:
+            for k in range(3):
+                w1[p, k] = 0.0
+                w2[p, k] = 0.0
+            continue
+        _witness_normal(d, w1[p], w2[p], c0, c1, c2, normal[p])
+        rate[p] = _rate(seg[i], vel[i], radii[i], w1[p], seg[j], vel[j], radii[j], w2[p], normal[p])
+    return distance, normal, w1, w2, rate
 
 
 @kernel
-def self_contacts(
+def _bodies(
     seg: np.ndarray,
     vel: np.ndarray,
     radii: np.ndarray,
+    caps_l: np.ndarray,
+    Jj_l: np.ndarray,
+    dq_l: np.ndarray,
+    support_l: np.ndarray,
+    radii_l: np.ndarray,
+    n_leader: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The follower's K bodies, then the leader's first ``n_leader`` capsules (moving with
+    the leader's world joint Jacobian ``Jj_l`` and ``dq_l``), as one contiguous set of
+    segments, end-point velocities and radii: the bodies of :func:`measure_pairs`."""
+    K, Kl = seg.shape[0], n_leader
+    all_seg = np.empty((K + Kl, 2, 3))
+    all_vel = np.empty((K + Kl, 2, 3))
+    all_radii = np.empty(K + Kl)
+    vel_l = capsule_velocities(Jj_l, dq_l, support_l, caps_l, Kl)
+    for b in range(K + Kl):
+        all_radii[b] = radii[b] if b < K else radii_l[b - K]
+        for e in range(2):
+            for i in range(3):
+                all_seg[b, e, i] = seg[b, e, i] if b < K else caps_l[b - K, e, i]
+                all_vel[b, e, i] = vel[b, e, i] if b < K else vel_l[b - K, e, i]
+    return all_seg, all_vel, all_radii
+
+
+@helper
+def _self_contacts(
     pairs: np.ndarray,
+    first: int,
+    distance: np.ndarray,
+    normal: np.ndarray,
+    w1: np.ndarray,
+    w2: np.ndarray,
+    rate: np.ndarray,
     sensing_range: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The self pairs (S, 2) within the sensing range as contacts, two per pair, the first
-    capsules' then the second's (CoalPairs._self_contacts): (distance, d_dot, normal, point,
-    capsule, key), 2 S' long."""
-    S = pairs.shape[0]
-    d_all = np.empty(S)
-    w1_all = np.empty((S, 3))
-    w2_all = np.empty((S, 3))
-    n_all = np.empty((S, 3))
-    near = 0
-    for i in range(S):
-        a, b = pairs[i, 0], pairs[i, 1]
-        d, c0, c1, c2 = capsule_pair(seg[a], radii[a], seg[b], radii[b], w1_all[i], w2_all[i])
-        d_all[i] = d
-        if d <= sensing_range:
-            _witness_normal(d, w1_all[i], w2_all[i], c0, c1, c2, n_all[i])
-            near += 1
-    distance = np.empty(2 * near)
-    d_dot = np.empty(2 * near)
-    normal = np.empty((2 * near, 3))
-    point = np.empty((2 * near, 3))
-    capsule = np.empty(2 * near, dtype=np.int64)
-    key = np.empty(2 * near, dtype=np.int64)
-    m = 0
-    for i in range(S):
-        if not d_all[i] <= sensing_range:
+    c_distance: np.ndarray,
+    c_d_dot: np.ndarray,
+    c_normal: np.ndarray,
+    c_point: np.ndarray,
+    c_capsule: np.ndarray,
+    c_key: np.ndarray,
+    start: int,
+    near: int,
+) -> None:
+    """The self pairs (pairs[first:], measured) within the sensing range as contacts from
+    row ``start`` on, two per pair (CoalPairs._self_contacts): the first capsules' ``near``
+    rows, then the second capsules' with the opposite normals."""
+    m = start
+    for p in range(first, pairs.shape[0]):
+        if not distance[p] <= sensing_range:
             continue
-        a, b = pairs[i, 0], pairs[i, 1]
-        n = n_all[i]
-        rate = _rate(seg[a], vel[a], radii[a], w1_all[i], seg[b], vel[b], radii[b], w2_all[i], n)
+        a, b = pairs[p, 0], pairs[p, 1]
         for side in range(2):
             row = m + side * near
-            distance[row] = d_all[i]
-            d_dot[row] = rate
-            for j in range(3):
-                normal[row, j] = n[j] if side == 0 else -n[j]
-                point[row, j] = w1_all[i, j] if side == 0 else w2_all[i, j]
-            capsule[row] = a if side == 0 else b
-            key[row] = SELF_KEY + a * 100 + b + (SELF_OTHER_SIDE if side else 0)
+            c_distance[row] = distance[p]
+            c_d_dot[row] = rate[p]
+            for k in range(3):
+                c_normal[row, k] = normal[p, k] if side == 0 else -normal[p, k]
+                c_point[row, k] = w1[p, k] if side == 0 else w2[p, k]
+            c_capsule[row] = a if side == 0 else b
+            c_key[row] = SELF_KEY + a * 100 + b + (SELF_OTHER_SIDE if side else 0)
         m += 1
-    return distance, d_dot, normal, point, capsule, key
+
+
+@helper
+def _leader_columns(
+    K: int,
+    Kl: int,
+    col0: int,
+    distance: np.ndarray,
+    normal: np.ndarray,
+    w1: np.ndarray,
+    w2: np.ndarray,
+    rate: np.ndarray,
+    b_distance: np.ndarray,
+    b_d_dot: np.ndarray,
+    b_normal: np.ndarray,
+    b_robot: np.ndarray,
+    b_other: np.ndarray,
+    sensing_range: float,
+) -> None:
+    """The measured (body, leader capsule) pairs, the first K Kl (row-major), into columns
+    col0.. of the dense block (CoalPairs._other_bodies: +inf and zeros beyond the range)."""
+    for b in range(K):
+        for k in range(Kl):
+            p, col = b * Kl + k, col0 + k
+            near = distance[p] <= sensing_range
+            b_distance[b, col] = distance[p] if near else np.inf
+            b_d_dot[b, col] = rate[p]
+            for i in range(3):
+                b_normal[b, col, i] = normal[p, i]
+                b_robot[b, col, i] = w1[p, i]
+                b_other[b, col, i] = w2[p, i]
 
 
 @kernel
@@ -343,7 +394,8 @@ def measure_links(
     dq_l: np.ndarray,
     support_l: np.ndarray,
     radii_l: np.ndarray,
-    self_pairs: np.ndarray,
+    n_leader: int,
+    pairs: np.ndarray,
     sensing_range: float,
 ) -> tuple[
     np.ndarray,
@@ -358,23 +410,39 @@ def measure_links(
     np.ndarray,
     np.ndarray,
 ]:
-    """CoalPairs.measure without environment obstacles: the (K, Kl) block against the
-    leader's capsules (``caps_l`` (Kl, 2, 3), moving with the leader's world joint Jacobian
-    ``Jj_l`` and ``dq_l``) and the self contacts: the block's five arrays, then
-    :func:`self_contacts`' six."""
-    K, Kl = seg.shape[0], caps_l.shape[0]
-    distance = np.empty((K, Kl))
-    d_dot = np.empty((K, Kl))
-    normal = np.empty((K, Kl, 3))
-    robot_point = np.empty((K, Kl, 3))
-    other_point = np.empty((K, Kl, 3))
-    vel_l = capsule_velocities(Jj_l, dq_l, support_l, caps_l)
-    leader_block(
-        seg, vel, radii, sphere, caps_l, vel_l, radii_l, sensing_range,
-        distance, d_dot, normal, robot_point, other_point, 0,
+    """CoalPairs.measure without environment obstacles: ``pairs`` the K Kl (body, leader
+    capsule) pairs row-major, then the self pairs, as indices into :func:`_bodies`; returns
+    the (K, Kl) block's five arrays, then the self contacts' six (distance, d_dot, normal,
+    point, capsule, key)."""
+    K, Kl = seg.shape[0], n_leader
+    all_seg, all_vel, all_radii = _bodies(
+        seg, vel, radii, caps_l, Jj_l, dq_l, support_l, radii_l, n_leader
+    )
+    d, n, w1, w2, rate = measure_pairs(all_seg, all_vel, all_radii, sphere, pairs, sensing_range)
+    block = (
+        np.empty((K, Kl)), np.empty((K, Kl)), np.empty((K, Kl, 3)), np.empty((K, Kl, 3)),
+        np.empty((K, Kl, 3)),
     )  # fmt: skip
-    c = self_contacts(seg, vel, radii, self_pairs, sensing_range)
-    return distance, d_dot, normal, robot_point, other_point, c[0], c[1], c[2], c[3], c[4], c[5]
+    _leader_columns(
+        K, Kl, 0, d, n, w1, w2, rate, block[0], block[1], block[2], block[3], block[4],
+        sensing_range,
+    )  # fmt: skip
+    near = 0
+    for p in range(K * Kl, len(d)):
+        near += d[p] <= sensing_range
+    own = (
+        np.empty(2 * near), np.empty(2 * near), np.empty((2 * near, 3)),
+        np.empty((2 * near, 3)), np.empty(2 * near, dtype=np.int64),
+        np.empty(2 * near, dtype=np.int64),
+    )  # fmt: skip
+    _self_contacts(
+        pairs, K * Kl, d, n, w1, w2, rate, sensing_range,
+        own[0], own[1], own[2], own[3], own[4], own[5], 0, near,
+    )  # fmt: skip
+    return (
+        block[0], block[1], block[2], block[3], block[4],
+        own[0], own[1], own[2], own[3], own[4], own[5],
+    )  # fmt: skip
 
 
 @kernel
@@ -393,7 +461,8 @@ def sense(
     dq_l: np.ndarray,
     support_l: np.ndarray,
     radii_l: np.ndarray,
-    self_pairs: np.ndarray,
+    n_leader: int,
+    pairs: np.ndarray,
     sensing_range: float,
     body_capsule: np.ndarray,
 ) -> tuple[
@@ -413,9 +482,14 @@ def sense(
     """World.sense after the environment's block: that (K, M) block and the leader's
     (K, Kl) side by side (PairBlock.join), the active mask, and the contacts (the active
     pairs row-major, keyed row (M + Kl + 1) + column, then the self contacts): the five
-    block arrays, ``active`` and the six contact arrays."""
-    K, M, Kl = seg.shape[0], env_distance.shape[1], caps_l.shape[0]
+    block arrays, ``active`` and the six contact arrays. ``pairs`` as for
+    :func:`measure_links`."""
+    K, M, Kl = seg.shape[0], env_distance.shape[1], n_leader
     C = M + Kl
+    all_seg, all_vel, all_radii = _bodies(
+        seg, vel, radii, caps_l, Jj_l, dq_l, support_l, radii_l, n_leader
+    )
+    d, n, w1, w2, rate = measure_pairs(all_seg, all_vel, all_radii, sphere, pairs, sensing_range)
     distance = np.empty((K, C))
     d_dot = np.empty((K, C))
     normal = np.empty((K, C, 3))
@@ -429,41 +503,41 @@ def sense(
                 normal[b, m, i] = env_normal[b, m, i]
                 robot_point[b, m, i] = env_robot_point[b, m, i]
                 other_point[b, m, i] = env_other_point[b, m, i]
-    if Kl:
-        vel_l = capsule_velocities(Jj_l, dq_l, support_l, caps_l)
-        leader_block(
-            seg, vel, radii, sphere, caps_l, vel_l, radii_l, sensing_range,
-            distance, d_dot, normal, robot_point, other_point, M,
-        )  # fmt: skip
-    active = distance <= sensing_range
-    own = self_contacts(seg, vel, radii, self_pairs, sensing_range)
-    P = int(np.sum(active)) + len(own[0])
-    c_distance = np.empty(P)
-    c_d_dot = np.empty(P)
-    c_normal = np.empty((P, 3))
-    c_point = np.empty((P, 3))
-    c_capsule = np.empty(P, dtype=np.int64)
-    c_key = np.empty(P, dtype=np.int64)
+    _leader_columns(
+        K, Kl, M, d, n, w1, w2, rate, distance, d_dot, normal, robot_point, other_point,
+        sensing_range,
+    )  # fmt: skip
+    active = np.empty((K, C), dtype=np.bool_)
+    P = 0
+    for b in range(K):
+        for m in range(C):
+            active[b, m] = distance[b, m] <= sensing_range
+            P += active[b, m]
+    near = 0
+    for p in range(K * Kl, len(d)):
+        near += d[p] <= sensing_range
+    c = (
+        np.empty(P + 2 * near), np.empty(P + 2 * near), np.empty((P + 2 * near, 3)),
+        np.empty((P + 2 * near, 3)), np.empty(P + 2 * near, dtype=np.int64),
+        np.empty(P + 2 * near, dtype=np.int64),
+    )  # fmt: skip
     p = 0
     for b in range(K):
         for m in range(C):
             if active[b, m]:
-                c_distance[p] = distance[b, m]
-                c_d_dot[p] = d_dot[b, m]
-                c_normal[p] = normal[b, m]
-                c_point[p] = robot_point[b, m]
-                c_capsule[p] = body_capsule[b]
-                c_key[p] = b * (C + 1) + m
+                c[0][p] = distance[b, m]
+                c[1][p] = d_dot[b, m]
+                for i in range(3):
+                    c[2][p, i] = normal[b, m, i]
+                    c[3][p, i] = robot_point[b, m, i]
+                c[4][p] = body_capsule[b]
+                c[5][p] = b * (C + 1) + m
                 p += 1
-    for q in range(len(own[0])):
-        c_distance[p] = own[0][q]
-        c_d_dot[p] = own[1][q]
-        c_normal[p] = own[2][q]
-        c_point[p] = own[3][q]
-        c_capsule[p] = own[4][q]
-        c_key[p] = own[5][q]
-        p += 1
+    _self_contacts(
+        pairs, K * Kl, d, n, w1, w2, rate, sensing_range,
+        c[0], c[1], c[2], c[3], c[4], c[5], P, near,
+    )  # fmt: skip
     return (
         distance, d_dot, normal, robot_point, other_point, active,
-        c_distance, c_d_dot, c_normal, c_point, c_capsule, c_key,
+        c[0], c[1], c[2], c[3], c[4], c[5],
     )  # fmt: skip

@@ -46,11 +46,10 @@ class FollowerBodies:
         """(segments, end-point velocities), both (K, 2, 3) [m, m/s]: the capsule axes, or
         the tool point as a segment of zero length."""
         if self.whole_robot:
-            if self._fast:
-                v = _link_kernels.capsule_velocities(
+            if self._fast:  # the capsules as a contiguous copy: one compiled signature
+                return _link_kernels.segments(
                     kin.joint_jacobians, kin.dq, self._support, kin.capsules
                 )
-                return kin.capsules, v
             return kin.capsules, kin.capsule_velocities()
         seg, vel = self._point_segment, self._point_velocity
         seg[0, 0] = seg[0, 1] = kin.x

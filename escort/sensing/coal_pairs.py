@@ -86,6 +86,14 @@ def _axis_velocity(
     return v[:, 0] + s[:, None] * (v[:, 1] - v[:, 0])
 
 
+def no_leader() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stand-ins for the leader's arrays in the link kernels when there is no leader (with a
+    leader count of 0): capsules (1, 2, 3) strided like Kinematics.capsules (a transposed
+    view), so that both cases share one compiled signature, and empty Jacobian, dq and
+    support."""
+    return np.zeros((1, 2, 6))[:, :, ::2], np.zeros((6, 0)), np.zeros(0), np.zeros((0, 0), bool)
+
+
 class CoalPairs:
     """Exact distances, witnesses and rates of the follower's bodies against other bodies.
 
@@ -165,8 +173,13 @@ class CoalPairs:
         self.fast = compiled.active() and self.M == 0
         self.sphere = not bodies.whole_robot
         self._leader_support = leader.capsule_support if leader is not None else None
-        self._no_leader = np.zeros((0, 2, 3)), np.zeros((6, 0)), np.zeros(0), np.zeros((0, 0), bool)
+        self._no_leader = no_leader()
         self._leader_radii = self.leader_radii if leader is not None else np.zeros(0)
+        # the kernels' pairs: (body, K + leader capsule) row-major, then the self pairs
+        leader_pairs = [(b, self.K + k) for b in range(self.K) for k in range(self.Kl)]
+        self.kernel_pairs = np.array(
+            leader_pairs + [(int(a), int(b)) for a, b in self.self_pairs], dtype=np.int64
+        ).reshape(-1, 2)
 
     # ---- construction -----------------------------------------------------------------------
 
@@ -298,7 +311,8 @@ class CoalPairs:
         if self.fast and (leader is not None or not self.Kl):
             out = _link_kernels.measure_links(
                 segments, velocities, self.radii, self.sphere, *self.leader_arrays(leader),
-                self._leader_radii, self.self_pairs, self.sensing_range,
+                self._leader_radii, self.Kl if leader is not None else 0, self.kernel_pairs,
+                self.sensing_range,
             )  # fmt: skip
             own = Contacts(*out[5:]) if len(out[5]) else None
             return PairBlock(*out[:5]), own
@@ -310,7 +324,7 @@ class CoalPairs:
         self, leader: Kinematics | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The leader's capsules (Kl, 2, 3), world joint Jacobian, dq and capsule support for
-        the kernels (empty without leader capsules)."""
+        the kernels (:func:`no_leader` without leader capsules)."""
         if leader is None or not self.Kl:
             return self._no_leader
         assert self._leader_support is not None

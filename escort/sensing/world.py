@@ -26,7 +26,7 @@ from escort.geometry import Obstacle
 from escort.robots.model import Kinematics, Robot
 from escort.sensing import _link_kernels
 from escort.sensing.bodies import FollowerBodies
-from escort.sensing.coal_pairs import CoalPairs
+from escort.sensing.coal_pairs import CoalPairs, no_leader
 from escort.sensing.contacts import Contacts, PairBlock, Sensed
 from escort.sensing.environment import EnvironmentSensor, environment_sensor
 
@@ -90,8 +90,8 @@ class World:
         # the compiled path (escort.sensing._link_kernels): links, join and contacts in one call
         self._fast = compiled.active() and (self.links is None or self.links.fast)
         self._no_environment = self._empty_block()
-        self._no_pairs = np.zeros((0, 2), dtype=int)
-        self._no_leader = np.zeros((0, 2, 3)), np.zeros((6, 0)), np.zeros(0), np.zeros((0, 0), bool)
+        self._no_pairs = np.zeros((0, 2), dtype=np.int64)
+        self._no_leader = no_leader()
 
     @property
     def n_obstacles(self) -> int:
@@ -99,7 +99,7 @@ class World:
 
     def sense(self, t: float, kin: Kinematics, kin_leader: Kinematics | None) -> Sensed:
         """This step's measurement at time ``t`` [s] (module docstring)."""
-        if self._fast:
+        if self._fast and (kin_leader is not None or not self.Kl):
             return self._sense_fast(t, kin, kin_leader)
         seg, vel = self.bodies.segments(kin)
         blocks = []
@@ -132,15 +132,15 @@ class World:
         sensor = self.environment_sensor
         env = self._no_environment if sensor is None else sensor.measure(t, kin, seg, vel)
         links = self.links
+        n_leader = self.Kl
         if links is None:
             leader, radii_l, pairs = self._no_leader, self._no_leader[2], self._no_pairs
         else:
-            leader = links.leader_arrays(kin_leader if self.Kl else None)
-            radii_l, pairs = links._leader_radii, links.self_pairs
+            leader = links.leader_arrays(kin_leader)
+            radii_l, pairs = links._leader_radii, links.kernel_pairs
         out = _link_kernels.sense(
             *env, seg, vel, bodies.radii, not bodies.whole_robot,
-            *leader, radii_l, pairs, self.sensing_range,
-            bodies.capsule,
+            *leader, radii_l, n_leader, pairs, self.sensing_range, bodies.capsule,
         )  # fmt: skip
         return Sensed(Contacts(*out[6:]), PairBlock(*out[:5]), out[5])
 

@@ -164,7 +164,7 @@ def test_capsule_velocities_equal_the_kinematics(rng):
     support = robot.capsule_support
     for _ in range(50):
         kin = robot.kinematics(random_q(rng, robot), rng.normal(0, 2, 6))
-        got = lk.capsule_velocities(kin.joint_jacobians, kin.dq, support, kin.capsules)
+        got = lk.capsule_velocities(kin.joint_jacobians, kin.dq, support, kin.capsules, 5)
         assert_close(got, kin.capsule_velocities(), "capsule velocities")
 
 
