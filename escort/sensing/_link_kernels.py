@@ -5,14 +5,17 @@ contacts in one pass.
 **Distances.** Every pair that :class:`~escort.sensing.coal_pairs.CoalPairs` measures when
 it holds no environment obstacle is a capsule against a capsule (the follower's, the
 leader's) or, for end-effector-only avoidance, the tool sphere against a leader capsule. coal
-computes both in closed form (``ShapeShapeDistance<Capsule, Capsule>``: the closest points
-of two segments as in Ericson's *Real-Time Collision Detection* 5.1.9, with its own
-degenerate-segment and parallel branches; ``sphereCapsuleDistance``). :func:`capsule_pair`
-and :func:`sphere_capsule` are those formulas, branch for branch, on the capsules' segments
-as :class:`~escort.robots.model.Kinematics` gives them (coal places the same segments from
-the joint placements: they agree to rounding), followed by what
+computes both in closed form: ``ShapeShapeDistance<Capsule, Capsule>``, the closest points
+of two segments as in Ericson's *Real-Time Collision Detection* 5.1.9 with its own
+degenerate-segment and parallel branches, and ``sphereCapsuleDistance``, the closest point
+of a segment to the centre. :func:`capsule_pair` is the first, branch for branch, on the
+capsules' segments as :class:`~escort.robots.model.Kinematics` gives them (coal places the
+same segments from the joint placements: they agree to rounding), followed by what
 :meth:`CoalPairs._witnesses` makes of coal's result (the witness difference as the normal
-when separated, coal's normal reversed when touching or penetrating).
+when separated, coal's normal reversed when touching or penetrating). The tool sphere is
+the capsule of a segment of zero length: its degenerate branch is the second formula (the
+centre's closest point on the other segment, clamped), equal to rounding, except for the
+normal of a centre on the other axis, which neither defines (coal picks (1, 0, 0)).
 
 **Rates** are the reference's: the velocities of the points of the two axes under the
 witnesses, from the end points' velocities, along the normal. Sign conventions:
@@ -29,8 +32,6 @@ from escort.compiled import helper, kernel
 
 #: coal's threshold on squared segment lengths and on the parallel determinant.
 COAL_EPSILON = np.finfo(float).eps * 100
-#: coal's threshold on the sphere-centre-to-segment distance.
-COAL_SPHERE_EPSILON = np.finfo(float).eps
 #: Keys of self contacts (escort.sensing.coal_pairs.SELF_KEY, SELF_OTHER_SIDE).
 SELF_KEY, SELF_OTHER_SIDE = 10**6, 10**5
 
@@ -153,40 +154,6 @@ def capsule_pair(
 
 
 @kernel
-def sphere_capsule(
-    centre: np.ndarray, r1: float, s2: np.ndarray, r2: float, w1: np.ndarray, w2: np.ndarray
-) -> tuple[float, float, float, float]:
-    """coal's sphere-capsule distance (sphereCapsuleDistance) of the sphere at ``centre``
-    (3,) of radius r1 and the capsule on segment ``s2`` (2, 3) of radius r2: (distance,
-    normal from the sphere to the capsule) and the witnesses in ``w1``, ``w2``. coal runs
-    the segment from its +z end (s2[1]) to its -z end (s2[0])."""
-    top, bottom = s2[1], s2[0]
-    c1 = c2 = 0.0
-    for i in range(3):
-        v = bottom[i] - top[i]
-        c1 += (centre[i] - top[i]) * v
-        c2 += v * v
-    if c1 <= 0.0:
-        _at(top, bottom, 0.0, w2)
-    elif c2 <= c1:
-        w2[0], w2[1], w2[2] = bottom[0], bottom[1], bottom[2]
-    else:
-        beta = c1 / c2
-        for i in range(3):
-            w2[i] = top[i] + (bottom[i] - top[i]) * beta
-    g0, g1, g2 = w2[0] - centre[0], w2[1] - centre[1], w2[2] - centre[2]
-    norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-    distance = norm - r1 - r2
-    if norm > COAL_SPHERE_EPSILON:
-        g0, g1, g2 = g0 / norm, g1 / norm, g2 / norm
-    else:
-        g0, g1, g2 = 1.0, 0.0, 0.0
-    w1[0], w1[1], w1[2] = centre[0] + g0 * r1, centre[1] + g1 * r1, centre[2] + g2 * r1
-    w2[0], w2[1], w2[2] = w2[0] - g0 * r2, w2[1] - g1 * r2, w2[2] - g2 * r2
-    return distance, g0, g1, g2
-
-
-@kernel
 def _witness_normal(
     d: float, w1: np.ndarray, w2: np.ndarray, c0: float, c1: float, c2: float, n: np.ndarray
 ) -> None:
@@ -252,15 +219,14 @@ def measure_pairs(
     seg: np.ndarray,
     vel: np.ndarray,
     radii: np.ndarray,
-    sphere: bool,
     pairs: np.ndarray,
     sensing_range: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The pairs (P, 2) of bodies i, j of ``seg``, ``vel`` (N, 2, 3) with ``radii`` (N,)
-    (``sphere``: body 0 is the tool sphere at seg[0, 0]): (distance (P,) [m], normal from j
-    to i (P, 3), witness on i (P, 3), witness on j (P, 3), rate (P,) [m/s]). Witnesses,
-    normals and rates of pairs beyond the sensing range are left zero, as CoalPairs reads
-    back only the near ones."""
+    """The pairs (P, 2) of bodies i, j of ``seg``, ``vel`` (N, 2, 3) with ``radii`` (N,):
+    (distance (P,) [m], normal from j to i (P, 3), witness on i (P, 3), witness on j (P, 3),
+    rate (P,) [m/s]). Witnesses, normals and rates of pairs beyond the sensing range are left
+    zero, as CoalPairs reads back only the near ones. The tool sphere is a segment of zero
+    length (module docstring)."""
     P = pairs.shape[0]
     distance = np.empty(P)
     normal = np.zeros((P, 3))
@@ -269,10 +235,7 @@ def measure_pairs(
     rate = np.zeros(P)
     for p in range(P):
         i, j = pairs[p, 0], pairs[p, 1]
-        if sphere and i == 0:
-            d, c0, c1, c2 = sphere_capsule(seg[i, 0], radii[i], seg[j], radii[j], w1[p], w2[p])
-        else:
-            d, c0, c1, c2 = capsule_pair(seg[i], radii[i], seg[j], radii[j], w1[p], w2[p])
+        d, c0, c1, c2 = capsule_pair(seg[i], radii[i], seg[j], radii[j], w1[p], w2[p])
         distance[p] = d
         if not d <= sensing_range:
             for k in range(3):
@@ -388,7 +351,6 @@ def measure_links(
     seg: np.ndarray,
     vel: np.ndarray,
     radii: np.ndarray,
-    sphere: bool,
     caps_l: np.ndarray,
     Jj_l: np.ndarray,
     dq_l: np.ndarray,
@@ -418,7 +380,7 @@ def measure_links(
     all_seg, all_vel, all_radii = _bodies(
         seg, vel, radii, caps_l, Jj_l, dq_l, support_l, radii_l, n_leader
     )
-    d, n, w1, w2, rate = measure_pairs(all_seg, all_vel, all_radii, sphere, pairs, sensing_range)
+    d, n, w1, w2, rate = measure_pairs(all_seg, all_vel, all_radii, pairs, sensing_range)
     block = (
         np.empty((K, Kl)), np.empty((K, Kl)), np.empty((K, Kl, 3)), np.empty((K, Kl, 3)),
         np.empty((K, Kl, 3)),
@@ -455,7 +417,6 @@ def sense(
     seg: np.ndarray,
     vel: np.ndarray,
     radii: np.ndarray,
-    sphere: bool,
     caps_l: np.ndarray,
     Jj_l: np.ndarray,
     dq_l: np.ndarray,
@@ -489,7 +450,7 @@ def sense(
     all_seg, all_vel, all_radii = _bodies(
         seg, vel, radii, caps_l, Jj_l, dq_l, support_l, radii_l, n_leader
     )
-    d, n, w1, w2, rate = measure_pairs(all_seg, all_vel, all_radii, sphere, pairs, sensing_range)
+    d, n, w1, w2, rate = measure_pairs(all_seg, all_vel, all_radii, pairs, sensing_range)
     distance = np.empty((K, C))
     d_dot = np.empty((K, C))
     normal = np.empty((K, C, 3))

@@ -171,7 +171,6 @@ class CoalPairs:
         # environment obstacles every pair is a capsule (or the tool sphere) against a
         # capsule, which coal measures in closed form; the kernels use the same formulas.
         self.fast = compiled.active() and self.M == 0
-        self.sphere = not bodies.whole_robot
         self._leader_support = leader.capsule_support if leader is not None else None
         self._no_leader = no_leader()
         self._leader_radii = self.leader_radii if leader is not None else np.zeros(0)
@@ -310,7 +309,7 @@ class CoalPairs:
         """
         if self.fast and (leader is not None or not self.Kl):
             out = _link_kernels.measure_links(
-                segments, velocities, self.radii, self.sphere, *self.leader_arrays(leader),
+                segments, velocities, self.radii, *self.leader_arrays(leader),
                 self._leader_radii, self.Kl if leader is not None else 0, self.kernel_pairs,
                 self.sensing_range,
             )  # fmt: skip

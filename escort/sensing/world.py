@@ -139,8 +139,8 @@ class World:
             leader = links.leader_arrays(kin_leader)
             radii_l, pairs = links._leader_radii, links.kernel_pairs
         out = _link_kernels.sense(
-            *env, seg, vel, bodies.radii, not bodies.whole_robot,
-            *leader, radii_l, n_leader, pairs, self.sensing_range, bodies.capsule,
+            *env, seg, vel, bodies.radii, *leader, radii_l, n_leader, pairs,
+            self.sensing_range, bodies.capsule,
         )  # fmt: skip
         return Sensed(Contacts(*out[6:]), PairBlock(*out[:5]), out[5])
 

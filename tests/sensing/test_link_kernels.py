@@ -105,7 +105,7 @@ def test_capsule_pairs_equal_coal(rng):
         assert_close(w2, p2, "witness 2")
 
 
-def test_sphere_capsule_pairs_equal_coal(rng):
+def test_the_tool_sphere_as_a_point_capsule_equals_coals_sphere(rng):
     w1, w2 = np.empty(3), np.empty(3)
     for k in range(400):
         s2 = rng.normal(size=(2, 3))
@@ -117,7 +117,7 @@ def test_sphere_capsule_pairs_equal_coal(rng):
         r1, r2 = rng.uniform(0.01, 0.3, 2)
         g2, tf2 = coal_capsule(s2, r2)
         d, p1, p2, normal = coal_pair(coal.Sphere(r1), coal.Transform3s(np.eye(3), centre), g2, tf2)
-        got = lk.sphere_capsule(centre, r1, s2, r2, w1, w2)
+        got = lk.capsule_pair(np.array([centre, centre]), r1, s2, r2, w1, w2)
         assert_close(got[0], d, "distance")
         if d + r1 + r2 < 1e-9:  # the centre on the axis: the normal is rounding noise
             continue
