@@ -24,10 +24,12 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
 from escort.errors import EscortError, ScenarioError
 from escort.geometry import Obstacle
 from escort.geometry.exact import to_coal
 from escort.robots.model import Kinematics, Robot
+from escort.sensing import _link_kernels
 from escort.sensing.bodies import FollowerBodies
 from escort.sensing.contacts import Contacts, PairBlock
 from escort.spatial import MovingFrame, cross3
@@ -82,6 +84,14 @@ def _axis_velocity(
     s = np.where(uu > 1e-24, s, 0.0)
     v = velocities[body]
     return v[:, 0] + s[:, None] * (v[:, 1] - v[:, 0])
+
+
+def no_leader() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stand-ins for the leader's arrays in the link kernels when there is no leader (with a
+    leader count of 0): capsules (1, 2, 3) strided like Kinematics.capsules (a transposed
+    view), so that both cases share one compiled signature, and empty Jacobian, dq and
+    support."""
+    return np.zeros((1, 2, 6))[:, :, ::2], np.zeros((6, 0)), np.zeros(0), np.zeros((0, 0), bool)
 
 
 class CoalPairs:
@@ -157,6 +167,18 @@ class CoalPairs:
         # references into GeometryData's result vector (valid while geometry_data lives)
         self._results = list(self.geometry_data.distanceResults)
         self._distances = np.empty(len(self._results))
+        # The compiled path (escort.compiled, escort.sensing._link_kernels): without
+        # environment obstacles every pair is a capsule (or the tool sphere) against a
+        # capsule, which coal measures in closed form; the kernels use the same formulas.
+        self.fast = compiled.active() and self.M == 0
+        self._leader_support = leader.capsule_support if leader is not None else None
+        self._no_leader = no_leader()
+        self._leader_radii = self.leader_radii if leader is not None else np.zeros(0)
+        # the kernels' pairs: (body, K + leader capsule) row-major, then the self pairs
+        leader_pairs = [(b, self.K + k) for b in range(self.K) for k in range(self.Kl)]
+        self.kernel_pairs = np.array(
+            leader_pairs + [(int(a), int(b)) for a, b in self.self_pairs], dtype=np.int64
+        ).reshape(-1, 2)
 
     # ---- construction -----------------------------------------------------------------------
 
@@ -285,9 +307,27 @@ class CoalPairs:
         tool point twice) and their end-point velocities; ``leader`` the leader's
         :class:`~escort.robots.model.Kinematics` (None without leader capsules).
         """
+        if self.fast and (leader is not None or not self.Kl):
+            out = _link_kernels.measure_links(
+                segments, velocities, self.radii, *self.leader_arrays(leader),
+                self._leader_radii, self.Kl if leader is not None else 0, self.kernel_pairs,
+                self.sensing_range,
+            )  # fmt: skip
+            own = Contacts(*out[5:]) if len(out[5]) else None
+            return PairBlock(*out[:5]), own
         d = self.compute(t, q_follower, None if leader is None else leader.q)
         block = self._other_bodies(d, segments, velocities, leader)
         return block, self._self_contacts(d, segments, velocities)
+
+    def leader_arrays(
+        self, leader: Kinematics | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The leader's capsules (Kl, 2, 3), world joint Jacobian, dq and capsule support for
+        the kernels (:func:`no_leader` without leader capsules)."""
+        if leader is None or not self.Kl:
+            return self._no_leader
+        assert self._leader_support is not None
+        return leader.capsules, leader.joint_jacobians, leader.dq, self._leader_support
 
     def _other_bodies(
         self,
