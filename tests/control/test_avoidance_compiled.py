@@ -32,7 +32,9 @@ def fields() -> dict[str, RepulsiveField]:
     }
 
 
-def assert_same(fast: object, ref: object, what: str) -> None:
+def assert_same(fast: object, ref: object, what: str, of: float = 0.0) -> None:
+    """``fast`` equals ``ref`` to TOL relative to max(1, |ref|, ``of``): ``of`` the size of
+    the vector ``ref`` is a part of, whose rounding it carries."""
     if ref is None:
         assert fast is None, what
         return
@@ -44,14 +46,19 @@ def assert_same(fast: object, ref: object, what: str) -> None:
     assert np.array_equal(np.isfinite(a), np.isfinite(b)), what
     finite = np.isfinite(a)
     if finite.any():
-        scale = max(1.0, float(np.max(np.abs(a[finite]))))
+        scale = max(1.0, float(np.max(np.abs(a[finite]))), of)
         err = float(np.max(np.abs(a[finite] - b[finite])))
         assert err <= TOL * scale, f"{what}: {err:.3g} > {TOL:g} x {scale:.3g}"
 
 
 def assert_outputs(fast: AvoidanceOutput, ref: AvoidanceOutput, what: str) -> None:
+    """Every output; W_p and W_o (in extra_position and extra_orientation) are parts of one
+    product W = J^-T tau, so they carry its rounding: relative to |W| (W_o can be 1e-6 of
+    W_p near a contact, and the two paths' damped inverses differ in their last bits)."""
+    W = float(np.max(np.abs(ref.W))) if np.isfinite(ref.W).all() else 0.0
     for name in AvoidanceOutput._fields:
-        assert_same(getattr(fast, name), getattr(ref, name), f"{what}: {name}")
+        of = W if name in ("extra_position", "extra_orientation", "W") else 0.0
+        assert_same(getattr(fast, name), getattr(ref, name), f"{what}: {name}", of)
 
 
 def random_contacts(rng: np.random.Generator, kin, P: int, tool_share: float = 0.2) -> Contacts:
