@@ -25,9 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
 from escort.errors import ModelError, UnreachablePose
+from escort.robots import _snapshot_kernels as kernels
 from escort.robots import checks
 from escort.robots.ik import Branch, IKSolution, branch_labels, numerical_ik, parse_branch
+from escort.robots.memory import se3_vector_view
 from escort.spatial import cross
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -157,6 +160,47 @@ class Robot:
         self.self_collision_pairs = tuple((int(a), int(b)) for a, b in self_collision_pairs)
         self.ik_seed = 0  # seed of the numerical IK's random restarts
         self._zero = np.zeros(self.nq)
+        self._bind_views(compiled.active())
+
+    # ---- the fast path's views -----------------------------------------------------------
+
+    #: The attributes aliasing ``self.data``'s memory (never pickled: rebuilt on unpickling).
+    _VIEWS = ("_oMi", "_joint_J", "_M_data", "_nle_data", "_g_data")
+
+    def _bind_views(self, fast: bool) -> None:
+        """Choose :meth:`evaluate`'s path: the compiled one (``fast``, escort.compiled)
+        reads ``self.data`` through numpy views built here, once (the joints' world
+        placements by :func:`~escort.robots.memory.se3_vector_view`, the joint Jacobians and
+        the dynamics terms as the binding maps them); the reference path reads the binding.
+        Without the views (a binding that copies) the robot stays on the reference path."""
+        d = self.data
+        empty = np.zeros((0, 0))
+        self._oMi = self._joint_J = self._M_data = self._nle_data = self._g_data = empty
+        self._capsule_joint_index = self.capsule_joints.astype(np.int64)
+        self._fast = False
+        if not fast:
+            return
+        arrays = {"J": d.J, "M": d.M, "nle": d.nle, "g": d.g}
+        # a view onto Data's own matrix: no data of its own, the same address each read
+        aliased = all(
+            not a.flags.owndata and a.ctypes.data == getattr(d, name).ctypes.data
+            for name, a in arrays.items()
+        )
+        oMi = se3_vector_view(d.oMi, self.model.njoints)
+        if aliased and oMi is not None:
+            self._oMi, self._joint_J = oMi, arrays["J"]
+            self._M_data, self._nle_data, self._g_data = arrays["M"], arrays["nle"], arrays["g"]
+            self._fast = True
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in self._VIEWS:
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views(bool(state.get("_fast", False)))
 
     def _set_capsules(self, capsules: Sequence[CapsuleSpec]) -> None:
         """Check the capsule specs and lay them out for batched placement."""
@@ -345,6 +389,8 @@ class Robot:
         ``gravity`` adds G(q) alone; ``dynamics=False`` skips M and C dq + G (``None``), for
         robots whose controller does not need them (the leader's joint PD).
         """
+        if self._fast:
+            return self._evaluate_fast(q, dq, gravity, dynamics)
         m, d = self.model, self.data
         M = pin.crba(m, d, q) if dynamics else None
         h = pin.nonLinearEffects(m, d, q, dq) if dynamics else None
@@ -368,6 +414,34 @@ class Robot:
             capsules=self._capsules_from_data(),
             joint_jacobians=d.J.copy(),
         )
+
+    def _evaluate_fast(
+        self, q: np.ndarray, dq: np.ndarray, gravity: bool, dynamics: bool
+    ) -> Kinematics:
+        """:meth:`evaluate` on the compiled path: with the dynamics, one
+        ``computeAllTerms`` (forward kinematics with ddq = 0, joint Jacobians, M, C dq + G
+        and G in one pass) in place of five calls, and the capsules, J dq and the copies in
+        one kernel (:mod:`escort.robots._snapshot_kernels`). The same quantities as the
+        reference to rounding (pinocchio's all-terms pass orders its sums differently)."""
+        m, d = self.model, self.data
+        M: np.ndarray | None = None
+        h: np.ndarray | None = None
+        if dynamics:
+            pin.computeAllTerms(m, d, q, dq)
+            M, h = self._M_data.copy(), self._nle_data.copy()
+            G = self._g_data.copy() if gravity else None
+        else:
+            G = pin.computeGeneralizedGravity(m, d, q) if gravity else None
+            pin.forwardKinematics(m, d, q, dq, self._zero)
+            pin.computeJointJacobians(m, d)
+        ee = self.ee_frame
+        T = pin.updateFramePlacement(m, d, ee).homogeneous
+        J = pin.getFrameJacobian(m, d, ee, LWA)
+        jdot_dq = pin.getFrameClassicalAcceleration(m, d, ee, LWA).vector
+        capsules, v, joint_jacobians = kernels.snapshot(
+            self._oMi, self._capsule_joint_index, self.capsule_local_segments, J, dq, self._joint_J
+        )
+        return Kinematics(self, q, dq, T, J, v, jdot_dq, M, h, G, capsules, joint_jacobians)
 
     # ---- inverse kinematics --------------------------------------------------------------
 
@@ -559,6 +633,10 @@ class Kinematics:
         world origin), the sum of the supporting joint Jacobian columns times dq; an end
         point p moves at v_O + omega x p.
         """
+        if self.robot._fast:
+            return kernels.capsule_velocities(
+                self.joint_jacobians, self.dq, self.robot.capsule_support, self.capsules
+            )
         twists = (self.joint_jacobians * self.dq) @ self.robot.capsule_support.T  # (6, K)
         v, w = twists[:3].T[:, None, :], twists[3:].T[:, None, :]  # (K, 1, 3)
         p = self.capsules

@@ -49,6 +49,7 @@ from escort.errors import EscortError, ScenarioError
 from escort.geometry import Obstacle
 from escort.geometry.checks import as_time
 from escort.geometry.exact import to_coal
+from escort.robots.memory import se3_vector_view as _placement_view
 from escort.robots.model import Robot
 from escort.spatial import frame_with_z
 
@@ -132,37 +133,6 @@ def _distance_view(results: Any, n: int) -> np.ndarray | None:
     view = np.ndarray((n,), dtype=np.float64, buffer=memoryview(memory), strides=(stride,))
     view.flags.writeable = False
     return view
-
-
-def _placement_view(oMg: Any, n: int) -> np.ndarray | None:
-    """A writable (n, 12) view of a pinocchio ``StdVec_SE3`` (each row the rotation column by
-    column, then the translation: Eigen's layout of an SE3), or None when the binding does
-    not map it that way. Checked by writing through it and reading back through the
-    binding; the placements are left as they were."""
-    if n == 0:
-        return None
-    try:
-        rotations = [oMg[i].rotation.__array_interface__["data"][0] for i in range(n)]
-        translations = [oMg[i].translation.__array_interface__["data"][0] for i in range(n)]
-    except (AttributeError, KeyError, TypeError):
-        return None
-    stride = rotations[1] - rotations[0] if n > 1 else 96
-    if stride < 96 or any(
-        r != rotations[0] + i * stride or t != r + 72
-        for i, (r, t) in enumerate(zip(rotations, translations, strict=True))
-    ):
-        return None
-    memory = (ctypes.c_char * (stride * (n - 1) + 96)).from_address(rotations[0])
-    view = np.ndarray((n, 12), dtype=np.float64, buffer=memoryview(memory), strides=(stride, 8))
-    saved = view.copy()
-    view[...] = np.arange(12 * n, dtype=float).reshape(n, 12) + 0.5
-    mapped = all(
-        np.array_equal(oMg[i].rotation.T.ravel(), view[i, :9])
-        and np.array_equal(oMg[i].translation, view[i, 9:])
-        for i in range(n)
-    )
-    view[...] = saved
-    return view if mapped else None
 
 
 class ClearanceJudge:
