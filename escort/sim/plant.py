@@ -15,8 +15,10 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
 from escort.errors import ModelError
 from escort.robots.model import Robot
+from escort.sim import _plant_kernels as kernels
 
 INTEGRATORS = ("rk4", "semi_implicit_euler")
 
@@ -51,6 +53,7 @@ class Plant:
         )
         self.torque_limits = np.where(np.isfinite(limits), limits, np.inf)
         self.limited = bool(np.any(np.isfinite(self.torque_limits)))
+        self._fast = compiled.active()  # the stages' arithmetic in kernels (_plant_kernels)
         model, data, aba, B = self.model, self.data, pin.aba, self.friction
         if B is None:
             self._accel = lambda q, dq, tau: aba(model, data, q, dq, tau)
@@ -71,6 +74,8 @@ class Plant:
         """(applied torque, per-joint bool: limit active)."""
         if not self.limited:
             return tau, np.zeros(len(tau), dtype=bool)
+        if self._fast:
+            return kernels.saturate(tau, self.torque_limits)
         applied = np.clip(tau, -self.torque_limits, self.torque_limits)
         return applied, applied != tau
 
@@ -94,7 +99,18 @@ class Plant:
         h = dt / self.substeps
         half, sixth, h2_6 = 0.5 * h, h / 6.0, h * h / 6.0
         f = self._accel
-        if self.integrator == "rk4":
+        if self.integrator == "rk4" and self._fast:
+            stage, combine = kernels.rk4_stage, kernels.rk4_combine
+            for i in range(self.substeps):
+                a1 = ddq0 if (i == 0 and ddq0 is not None) else f(q, dq, tau)
+                q2, v2 = stage(q, dq, dq, a1, half)
+                a2 = f(q2, v2, tau)
+                q3, v3 = stage(q, dq, v2, a2, half)
+                a3 = f(q3, v3, tau)
+                q4, v4 = stage(q, dq, v3, a3, h)
+                a4 = f(q4, v4, tau)
+                q, dq = combine(q, dq, a1, a2, a3, a4, h, h2_6, sixth)
+        elif self.integrator == "rk4":
             for i in range(self.substeps):
                 a1 = ddq0 if (i == 0 and ddq0 is not None) else f(q, dq, tau)
                 v2 = dq + half * a1
