@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from escort import compiled
 from escort.errors import SimulationError
 from escort.robots.model import Robot
+from escort.sim import _watchdog_kernels as kernels
 
 __all__ = ["DIVERGED_SPEED2", "LIMIT_MARGIN", "OVERSPEED", "Watchdog"]
 
@@ -48,10 +50,27 @@ class Watchdog:
         self.max_speed = np.where(np.isfinite(speed) & (speed > 0), OVERSPEED * speed, np.inf)
         q0 = np.asarray(q0, dtype=float)
         self.exempt = (q0 < robot.lower) | (q0 > robot.upper)
+        # the compiled path (escort.compiled) passes a state in one kernel call; a state
+        # it does not pass goes through the checks below, which decide
+        self._fast = compiled.active()
+        # within rounding of the divergence threshold, the reference's dot product decides
+        self._speed2_pass = DIVERGED_SPEED2 * (1.0 - 1e-9)
 
     def check(self, q: np.ndarray, dq: np.ndarray, t: float, k: int) -> None:
         """Raise :class:`SimulationError` if the state after step ``k`` (ending at time
         ``t`` [s]) fails a check."""
+        if self._fast and kernels.passes(
+            q,
+            dq,
+            self._speed2_pass,
+            self.max_speed,
+            self.lower,
+            self.upper,
+            self.robot.lower,
+            self.robot.upper,
+            self.exempt,
+        ):
+            return
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise SimulationError(
                 f"the follower's state became non-finite at t = {t:.4f} s (step {k})"
