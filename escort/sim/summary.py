@@ -12,10 +12,13 @@ import math
 
 import numpy as np
 
+from escort import compiled
+from escort.control.avoidance import AvoidanceOutput
 from escort.control.cbf_qp import FALLBACK, SOLVED
 from escort.sensing.contacts import Sensed
 from escort.sensing.sight import Sight
 from escort.sensing.world import World
+from escort.sim import _summary_kernels as kernels
 from escort.sim.loop import Simulation, Step
 from escort.sim.view_stats import ViewStats, view_summary
 
@@ -57,6 +60,8 @@ class RunStats:
         self.view = ViewStats(n_steps, push) if camera else None
         self.nan_steps = 0
         self.done = 0  # steps completed
+        self._fast = compiled.active()  # the avoidance record in kernels (_summary_kernels)
+        self._columns: np.ndarray | None = None  # the judge's columns the estimator measures
 
     def add(
         self,
@@ -88,6 +93,9 @@ class RunStats:
         if avoidance is None or sensed is None or world is None or clearance is None:
             return
         Kf = sim.follower.n_capsules
+        if self._fast:
+            self._add_avoidance(k, sim, avoidance, sensed, world, error.e, clearance, Kf)
+            return
         if clearance.size and sim.avoidance is not None:
             static = sim.avoidance.judge.static
             self.min_clearance[k] = np.where(static, np.inf, clearance).min()
@@ -99,15 +107,50 @@ class RunStats:
         if sensed.active.any():
             self.estimator_errors.append(_estimator_error(world, Kf, sensed, clearance))
 
+    def _add_avoidance(
+        self,
+        k: int,
+        sim: Simulation,
+        avoidance: AvoidanceOutput,
+        sensed: Sensed,
+        world: World,
+        e: np.ndarray,
+        clearance: np.ndarray,
+        Kf: int,
+    ) -> None:
+        """The avoidance part of :meth:`add` on the compiled path: the same record."""
+        if clearance.size and sim.avoidance is not None:
+            self.min_clearance[k], self.static_clearance[k], self.min_any[k] = (
+                kernels.clearance_minima(clearance, sim.avoidance.judge.static)
+            )
+        self.projected_error[k] = avoidance.projector @ e
+        W = avoidance.W
+        self.repulsion[k] = math.sqrt(float(W @ W))
+        if self._columns is None:
+            self._columns = np.array(_estimator_columns(world, clearance.shape[1]), dtype=np.int64)
+        rows = clearance[:Kf] if world.bodies.whole_robot else clearance[Kf:]
+        active, errors = kernels.estimator_error(
+            rows, self._columns, sensed.active, sensed.pairs.distance
+        )
+        if active:
+            self.estimator_errors.append(errors)
+
+
+def _estimator_columns(world: World, n_columns: int) -> list[int]:
+    """The judge's columns the controller measures, in its column order: the obstacles,
+    then the leader's capsules when the judge has them."""
+    M = world.n_obstacles
+    cols = list(range(M))
+    if world.Kl and n_columns > M:
+        cols += [M + k for k in range(world.Kl)]
+    return cols
+
 
 def _estimator_error(world: World, Kf: int, sensed: Sensed, clearance: np.ndarray) -> np.ndarray:
     """|measured - exact| of the pairs the controller measured within range, pair by pair (the
     tool sphere's row of the judge for end-effector-only avoidance)."""
     rows = clearance[:Kf] if world.bodies.whole_robot else clearance[Kf:]
-    M = world.n_obstacles
-    cols = list(range(M))
-    if world.Kl and rows.shape[1] > M:
-        cols += [M + k for k in range(world.Kl)]
+    cols = _estimator_columns(world, rows.shape[1])
     active = sensed.active[:, : len(cols)] & np.isfinite(rows[:, cols])
     est = sensed.pairs.distance[:, : len(cols)][active]
     return np.abs(est - rows[:, cols][active])
