@@ -24,6 +24,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from escort import compiled
+from escort.control import _leader_kernels as kernels
 from escort.control.trajectory import Trajectory
 from escort.errors import ControlError, UnreachablePose
 from escort.robots.model import Kinematics, Robot
@@ -129,6 +131,7 @@ class Leader:
         ik_times = np.linspace(0.0, duration, n_ik)
         path = joint_path(robot, trajectory, ik_times, self.q0)
         self.q_desired, self.dq_desired = hermite(control_times, ik_times, path)
+        self._fast = compiled.active()  # the PD in one kernel (_leader_kernels)
 
     def _gain(self, name: str, value: object, default: np.ndarray) -> np.ndarray:
         if value is None:
@@ -145,5 +148,9 @@ class Leader:
 
     def torque(self, kin: Kinematics, step: int) -> np.ndarray:
         """u = Kp (q_d - q) + Kd (dq_d - dq) + G(q); ``kin`` must carry G (gravity=True)."""
+        if self._fast and kin.G is not None:
+            return kernels.pd_torque(
+                self.kp, self.kd, self.q_desired, self.dq_desired, step, kin.q, kin.dq, kin.G
+            )
         q_d, dq_d = self.desired(step)
         return self.kp * (q_d - kin.q) + self.kd * (dq_d - kin.dq) + kin.G

@@ -27,6 +27,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from escort import compiled
+from escort.control._leader_kernels import tool_acceleration
 from escort.control.avoidance import AvoidanceOutput
 from escort.control.cbf_qp import FilterOutput
 from escort.control.clear_view import ClearViewOutput
@@ -115,6 +117,7 @@ class Simulation:
         if self.leader is not None:
             self.q_l = self.leader.law.q0.copy()
             self.dq_l = np.zeros(self.leader.robot.nq)
+        self._fast = compiled.active()  # the leader tool's acceleration in one kernel
 
     @property
     def world(self) -> World | None:
@@ -128,8 +131,13 @@ class Simulation:
         tau, _ = leader.plant.saturate(leader.law.torque(kin, k))
         ddq = leader.plant.acceleration(self.q_l, self.dq_l, tau)
         J, v = kin.J, kin.v
-        acc = J @ ddq + kin.jdot_dq
-        tool = MovingFrame(kin.x, kin.R, v[:3], v[3:], acc[:3], acc[3:])
+        if self._fast:
+            a, domega = tool_acceleration(J, ddq, kin.jdot_dq)
+            T = kin.T
+            tool = MovingFrame(T[:3, 3], T[:3, :3], v[:3], v[3:], a, domega)
+        else:
+            acc = J @ ddq + kin.jdot_dq
+            tool = MovingFrame(kin.x, kin.R, v[:3], v[3:], acc[:3], acc[3:])
         return leader.objective.reference(tool), LeaderStep(kin, tau, ddq)
 
     def step(self, k: int) -> Step:
