@@ -45,12 +45,14 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
 from escort.errors import EscortError, ScenarioError
 from escort.geometry import Obstacle
 from escort.geometry.checks import as_time
 from escort.geometry.exact import to_coal
 from escort.robots.memory import se3_vector_view as _placement_view
 from escort.robots.model import Robot
+from escort.sensing import _judge_kernels as kernels
 from escort.spatial import frame_with_z
 
 __all__ = ["ClearanceJudge", "place_capsule"]
@@ -191,6 +193,7 @@ class ClearanceJudge:
             fixed_capsules(follower), static_obstacles
         )
         self._Kf = follower.n_capsules
+        self._fast = compiled.active()  # the bodies placed by one kernel (_judge_kernels)
         # coal measures a capsule against these in closed form, from its axis alone
         self._roll_free = all(isinstance(g, _ROLL_FREE) for _, g, *_ in self.pieces)
         self._build_model()
@@ -313,6 +316,8 @@ class ClearanceJudge:
         lengths = np.array([c.halfLength for c in self.caps[:Kf] + self.leader_caps])
         points = np.flatnonzero(lengths < 1e-12)  # no axis to turn onto: along z
         self._points = points if points.size else None
+        self._point_mask = lengths < 1e-12
+        self._angles = angles
         # moving obstacles: those that only translate by their position alone, in one slice
         # of q; those that turn by their state, their pieces placed again when they turn
         self._positions: list[Callable[[float], tuple[float, float, float]]] = []
@@ -373,6 +378,11 @@ class ClearanceJudge:
         about its axis, so that coal's iterative pairs (GJK/EPA, converged to 1e-6) take
         the path they took pair by pair. Against the shapes coal measures in closed form
         the roll changes nothing, and is left as it was."""
+        if self._fast:
+            kernels.place_bodies(
+                self._segments, self._point_mask, self._roll_free, self._midpoints, self._angles
+            )
+            return
         mid_axis = self._mid_axis
         np.dot(self._segments_flat, _MID_AXIS, out=mid_axis)
         if self._points is not None:

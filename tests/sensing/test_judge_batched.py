@@ -245,3 +245,40 @@ def test_without_views_onto_the_bindings_memory_the_judge_gives_the_same_distanc
         leader_segments = leader.capsules(_random_q(leader, rng))
         args = (float(rng.uniform(0, 5)), robot.capsules(q), leader_segments, robot.fk(q)[:3, 3])
         np.testing.assert_array_equal(fast(*args), slow(*args))
+
+
+@pytest.mark.parametrize(("make_follower", "make_leader", "leader_base", "tool_radius"), CASES)
+def test_the_compiled_placement_gives_the_reference_distances(
+    make_follower, make_leader, leader_base, tool_radius
+):
+    """The bodies placed by the kernel (escort.compiled) or by the reference's numpy: the
+    same distances to 1e-10 m, with boxes and polytopes (the capsules' roll matters), zero
+    length axes (the tool sphere) and segments pointing straight up and down."""
+    from escort import compiled
+
+    follower = make_follower()
+    base = np.eye(4)
+    base[:3, 3] = leader_base
+    leader = make_leader(base)
+    q0 = follower.home
+    obstacles = _obstacles(follower.capsules(q0)[[1, -1, len(follower.capsule_radii) // 2], 1])
+    fast = ClearanceJudge(follower, q0, obstacles, leader, tool_radius=tool_radius)
+    with compiled.reference_path():
+        slow = ClearanceJudge(follower, q0, obstacles, leader, tool_radius=tool_radius)
+    assert fast._fast
+    assert not slow._fast
+    rng = np.random.default_rng(8)
+    for trial in range(12):
+        segments = follower.capsules(_random_q(follower, rng))
+        leader_segments = leader.capsules(_random_q(leader, rng))
+        if trial % 3 == 1:  # axes along +z and -z: the frame's two branches, and no azimuth
+            segments[1, 1] = segments[1, 0] + (0.0, 0.0, 0.4)
+            segments[2, 1] = segments[2, 0] - (0.0, 0.0, 0.4)
+        tool_point = rng.uniform(-1.0, 1.0, 3)
+        t = float(rng.uniform(0.0, 10.0))
+        got = fast(t, segments, leader_segments, tool_point)
+        want = slow(t, segments, leader_segments, tool_point)
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+        finite = np.isfinite(want)
+        np.testing.assert_allclose(got[finite], want[finite], rtol=0.0, atol=1e-10)
+        np.testing.assert_allclose(fast._q, slow._q, rtol=0.0, atol=1e-12)
