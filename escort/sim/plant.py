@@ -54,10 +54,6 @@ class Plant:
         self.torque_limits = np.where(np.isfinite(limits), limits, np.inf)
         self.limited = bool(np.any(np.isfinite(self.torque_limits)))
         self._fast = compiled.active()  # the stages' arithmetic in kernels (_plant_kernels)
-        # the whole RK4 step in one kernel, ABA included, for the models it covers
-        self._aba_model = _aba_model(self.model) if self._fast else None
-        self._friction = np.zeros(0) if self.friction is None else self.friction
-        self._no_ddq0 = np.zeros(0)
         model, data, aba, B = self.model, self.data, pin.aba, self.friction
         if B is None:
             self._accel = lambda q, dq, tau: aba(model, data, q, dq, tau)
@@ -103,17 +99,6 @@ class Plant:
         h = dt / self.substeps
         half, sixth, h2_6 = 0.5 * h, h / 6.0, h * h / 6.0
         f = self._accel
-        if self.integrator == "rk4" and self._aba_model is not None:
-            return kernels.rk4_aba(
-                *self._aba_model,
-                self._friction,
-                q,
-                dq,
-                tau,
-                h,
-                self.substeps,
-                self._no_ddq0 if ddq0 is None else ddq0,
-            )
         if self.integrator == "rk4" and self._fast:
             stage, combine = kernels.rk4_stage, kernels.rk4_combine
             for i in range(self.substeps):
@@ -149,48 +134,3 @@ class Plant:
         kinetic = pin.computeKineticEnergy(self.model, self.data, q, dq)
         potential = pin.computePotentialEnergy(self.model, self.data, q)
         return float(kinetic + potential)
-
-
-_AXES = {"X": 0, "Y": 1, "Z": 2}
-
-#: The model's arrays :func:`escort.sim._plant_kernels.aba` reads, in its argument order.
-AbaModel = tuple[
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
-]
-
-
-def _aba_model(model: pin.Model) -> AbaModel | None:
-    """The model as :func:`escort.sim._plant_kernels.aba` reads it (parents, kinds, axes,
-    joint placements, spatial inertias, armature, gravity), or None for a model it does not
-    cover (a joint other than a revolute or prismatic one about a fixed axis, or velocity
-    indices out of joint order)."""
-    nj = model.njoints
-    kinds = np.zeros(nj, dtype=np.int64)
-    axes = np.zeros((nj, 3))
-    for i in range(1, nj):
-        joint = model.joints[i]
-        name = joint.shortname()
-        if joint.idx_v != i - 1 or joint.nv != 1 or joint.nq != 1:
-            return None
-        if name in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
-            axes[i] = np.asarray(joint.extract().axis, dtype=float)
-        elif len(name) == len("JointModelRX") and name[:11] in ("JointModelR", "JointModelP"):
-            if name[-1] not in _AXES:
-                return None
-            axes[i, _AXES[name[-1]]] = 1.0
-        else:
-            return None
-        kinds[i] = kernels.REVOLUTE if name[10] == "R" else kernels.PRISMATIC
-    if model.nv != nj - 1:
-        return None
-    placements = [model.jointPlacements[i] for i in range(nj)]
-    return (
-        np.array(model.parents, dtype=np.int64),
-        kinds,
-        axes,
-        np.array([m.rotation for m in placements]),
-        np.array([m.translation for m in placements]),
-        np.array([model.inertias[i].matrix() for i in range(nj)]),
-        np.asarray(model.armature, dtype=float).copy(),
-        np.asarray(model.gravity.linear, dtype=float).copy(),
-    )
