@@ -119,19 +119,19 @@ class RunStats:
         Kf: int,
     ) -> None:
         """The avoidance part of :meth:`add` on the compiled path: the same record."""
-        if clearance.size and sim.avoidance is not None:
-            self.min_clearance[k], self.static_clearance[k], self.min_any[k] = (
-                kernels.clearance_minima(clearance, sim.avoidance.judge.static)
-            )
-        self.projected_error[k] = avoidance.projector @ e
-        W = avoidance.W
-        self.repulsion[k] = math.sqrt(float(W @ W))
         if self._columns is None:
             self._columns = np.array(_estimator_columns(world, clearance.shape[1]), dtype=np.int64)
         rows = clearance[:Kf] if world.bodies.whole_robot else clearance[Kf:]
-        active, errors = kernels.estimator_error(
-            rows, self._columns, sensed.active, sensed.pairs.distance
+        assert sim.avoidance is not None  # the world is the avoidance's
+        static = sim.avoidance.judge.static
+        dynamic, fixed, every, active, errors = kernels.avoidance_record(
+            clearance, static, rows, self._columns, sensed.active, sensed.pairs.distance
         )
+        if clearance.size:
+            self.min_clearance[k], self.static_clearance[k], self.min_any[k] = dynamic, fixed, every
+        self.projected_error[k] = avoidance.projector @ e
+        W = avoidance.W
+        self.repulsion[k] = math.sqrt(float(W @ W))
         if active:
             self.estimator_errors.append(errors)
 
