@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["se3_vector_view"]
+__all__ = ["motion_vector_view", "se3_vector_view"]
 
 
 def se3_vector_view(placements: Any, n: int) -> np.ndarray | None:
@@ -52,3 +52,34 @@ def se3_vector_view(placements: Any, n: int) -> np.ndarray | None:
     )
     view[...] = saved
     return view if mapped else None
+
+
+def motion_vector_view(motions: Any, n: int) -> np.ndarray | None:
+    """A read-only (n, 6) view of a pinocchio ``StdVec_Motion`` (``Data.v``, ``Data.a``),
+    each row [linear; angular] as the binding's ``vector`` gives it, or None when the
+    binding does not map it that way. Checked by writing through it and reading back
+    through the binding; the motions are left as they were."""
+    if n == 0:
+        return None
+    try:
+        vectors = [motions[i].vector for i in range(n)]
+        addresses = [v.__array_interface__["data"][0] for v in vectors]
+    except (AttributeError, KeyError, TypeError):
+        return None
+    stride = addresses[1] - addresses[0] if n > 1 else 48
+    if (
+        stride < 48
+        or any(v.flags.owndata or v.shape != (6,) for v in vectors)
+        or any(a != addresses[0] + i * stride for i, a in enumerate(addresses))
+    ):
+        return None
+    memory = (ctypes.c_char * (stride * (n - 1) + 48)).from_address(addresses[0])
+    view = np.ndarray((n, 6), dtype=np.float64, buffer=memoryview(memory), strides=(stride, 8))
+    saved = view.copy()
+    view[...] = np.arange(6 * n, dtype=float).reshape(n, 6) + 0.5
+    mapped = all(np.array_equal(motions[i].vector, view[i]) for i in range(n))
+    view[...] = saved
+    if not mapped:
+        return None
+    view.flags.writeable = False
+    return view

@@ -30,7 +30,7 @@ from escort.errors import ModelError, UnreachablePose
 from escort.robots import _snapshot_kernels as kernels
 from escort.robots import checks
 from escort.robots.ik import Branch, IKSolution, branch_labels, numerical_ik, parse_branch
-from escort.robots.memory import se3_vector_view
+from escort.robots.memory import motion_vector_view, se3_vector_view
 from escort.spatial import cross
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -165,7 +165,7 @@ class Robot:
     # ---- the fast path's views -----------------------------------------------------------
 
     #: The attributes aliasing ``self.data``'s memory (never pickled: rebuilt on unpickling).
-    _VIEWS = ("_oMi", "_joint_J", "_M_data", "_nle_data", "_g_data")
+    _VIEWS = ("_oMi", "_v_data", "_a_data", "_joint_J", "_M_data", "_nle_data", "_g_data")
 
     def _bind_views(self, fast: bool) -> None:
         """Choose :meth:`evaluate`'s path: the compiled one (``fast``, escort.compiled)
@@ -176,7 +176,15 @@ class Robot:
         d = self.data
         empty = np.zeros((0, 0))
         self._oMi = self._joint_J = self._M_data = self._nle_data = self._g_data = empty
+        self._v_data = self._a_data = empty
         self._capsule_joint_index = self.capsule_joints.astype(np.int64)
+        frame = self.model.frames[self.ee_frame]
+        self._frame_joint = int(frame.parentJoint)
+        self._frame_placement = frame.placement.homogeneous.copy()
+        self._frame_support = np.zeros(self.nq, dtype=bool)
+        for j in self.model.supports[self._frame_joint]:
+            if j > 0:
+                self._frame_support[self.model.joints[j].idx_v] = True
         self._fast = False
         if not fast:
             return
@@ -187,8 +195,10 @@ class Robot:
             for name, a in arrays.items()
         )
         oMi = se3_vector_view(d.oMi, self.model.njoints)
-        if aliased and oMi is not None:
-            self._oMi, self._joint_J = oMi, arrays["J"]
+        v = motion_vector_view(d.v, self.model.njoints)
+        a = motion_vector_view(d.a, self.model.njoints)
+        if aliased and oMi is not None and v is not None and a is not None:
+            self._oMi, self._v_data, self._a_data, self._joint_J = oMi, v, a, arrays["J"]
             self._M_data, self._nle_data, self._g_data = arrays["M"], arrays["nle"], arrays["g"]
             self._fast = True
 
@@ -420,9 +430,10 @@ class Robot:
     ) -> Kinematics:
         """:meth:`evaluate` on the compiled path: with the dynamics, one
         ``computeAllTerms`` (forward kinematics with ddq = 0, joint Jacobians, M, C dq + G
-        and G in one pass) in place of five calls, and the capsules, J dq and the copies in
-        one kernel (:mod:`escort.robots._snapshot_kernels`). The same quantities as the
-        reference to rounding (pinocchio's all-terms pass orders its sums differently)."""
+        and G in one pass) in place of five calls, and the end-effector frame's pose,
+        Jacobian and Jdot dq, the capsules, J dq and the copies in one kernel
+        (:mod:`escort.robots._snapshot_kernels`) from the forward pass's placements,
+        velocities and accelerations. The same quantities as the reference to rounding."""
         m, d = self.model, self.data
         M: np.ndarray | None = None
         h: np.ndarray | None = None
@@ -434,12 +445,17 @@ class Robot:
             G = pin.computeGeneralizedGravity(m, d, q) if gravity else None
             pin.forwardKinematics(m, d, q, dq, self._zero)
             pin.computeJointJacobians(m, d)
-        ee = self.ee_frame
-        T = pin.updateFramePlacement(m, d, ee).homogeneous
-        J = pin.getFrameJacobian(m, d, ee, LWA)
-        jdot_dq = pin.getFrameClassicalAcceleration(m, d, ee, LWA).vector
-        capsules, v, joint_jacobians = kernels.snapshot(
-            self._oMi, self._capsule_joint_index, self.capsule_local_segments, J, dq, self._joint_J
+        T, J, v, jdot_dq, capsules, joint_jacobians = kernels.snapshot(
+            self._oMi,
+            self._capsule_joint_index,
+            self.capsule_local_segments,
+            dq,
+            self._joint_J,
+            self._v_data,
+            self._a_data,
+            self._frame_joint,
+            self._frame_placement,
+            self._frame_support,
         )
         return Kinematics(self, q, dq, T, J, v, jdot_dq, M, h, G, capsules, joint_jacobians)
 
