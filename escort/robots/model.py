@@ -178,6 +178,9 @@ class Robot:
         self._oMi = self._joint_J = self._M_data = self._nle_data = self._g_data = empty
         self._v_data = self._a_data = empty
         self._capsule_joint_index = self.capsule_joints.astype(np.int64)
+        # what the views and the frame's arrays were built for (a robot whose data or
+        # end-effector frame is replaced afterwards falls back to the reference path)
+        self._bound_data, self._bound_frame = d, self.ee_frame
         frame = self.model.frames[self.ee_frame]
         self._frame_joint = int(frame.parentJoint)
         self._frame_placement = frame.placement.homogeneous.copy()
@@ -399,7 +402,7 @@ class Robot:
         ``gravity`` adds G(q) alone; ``dynamics=False`` skips M and C dq + G (``None``), for
         robots whose controller does not need them (the leader's joint PD).
         """
-        if self._fast:
+        if self._fast and self.data is self._bound_data and self.ee_frame == self._bound_frame:
             return self._evaluate_fast(q, dq, gravity, dynamics)
         m, d = self.model, self.data
         M = pin.crba(m, d, q) if dynamics else None

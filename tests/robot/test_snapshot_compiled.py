@@ -115,3 +115,17 @@ def test_an_unpickled_robot_reads_its_own_data(twins: tuple[Robot, Robot]) -> No
         )
         fast.evaluate(-q, dq)  # the original's data moves; the copy's must not follow it
         assert_same_snapshot(copy.evaluate(q, dq), reference.evaluate(q, dq))
+
+
+def test_a_robot_given_new_data_or_frame_stays_correct() -> None:
+    """The views belong to the data they were built on: a robot whose ``data`` or
+    end-effector frame is replaced evaluates on the reference path, with the new ones."""
+    fast, reference = ROBOTS["kr16"](), ROBOTS["kr16"]()
+    q, dq = states(reference)[6]
+    fast.data = fast.model.createData()
+    assert_same_snapshot(fast.evaluate(q, dq), reference.evaluate(q, dq))
+    fast = ROBOTS["kr16"]()
+    other = fast.model.frames[fast.ee_frame - 1].name
+    fast.ee_frame = fast.model.getFrameId(other)
+    kin = fast.evaluate(q, dq, gravity=True)
+    assert_close("T", kin.T, fast.frame_pose(q, other))
