@@ -35,7 +35,7 @@ class Recorder:
         self.n = 0
 
     def append(self, parts: list) -> None:
-        self.buffer[self.n] = np.concatenate(parts)
+        np.concatenate(parts, out=self.buffer[self.n])  # straight into the row
         self.n += 1
 
     def trimmed(self) -> dict[str, np.ndarray]:
