@@ -45,11 +45,14 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from escort import compiled
 from escort.errors import EscortError, ScenarioError
 from escort.geometry import Obstacle
 from escort.geometry.checks import as_time
 from escort.geometry.exact import to_coal
+from escort.robots.memory import se3_vector_view as _placement_view
 from escort.robots.model import Robot
+from escort.sensing import _judge_kernels as kernels
 from escort.spatial import frame_with_z
 
 __all__ = ["ClearanceJudge", "place_capsule"]
@@ -134,37 +137,6 @@ def _distance_view(results: Any, n: int) -> np.ndarray | None:
     return view
 
 
-def _placement_view(oMg: Any, n: int) -> np.ndarray | None:
-    """A writable (n, 12) view of a pinocchio ``StdVec_SE3`` (each row the rotation column by
-    column, then the translation: Eigen's layout of an SE3), or None when the binding does
-    not map it that way. Checked by writing through it and reading back through the
-    binding; the placements are left as they were."""
-    if n == 0:
-        return None
-    try:
-        rotations = [oMg[i].rotation.__array_interface__["data"][0] for i in range(n)]
-        translations = [oMg[i].translation.__array_interface__["data"][0] for i in range(n)]
-    except (AttributeError, KeyError, TypeError):
-        return None
-    stride = rotations[1] - rotations[0] if n > 1 else 96
-    if stride < 96 or any(
-        r != rotations[0] + i * stride or t != r + 72
-        for i, (r, t) in enumerate(zip(rotations, translations, strict=True))
-    ):
-        return None
-    memory = (ctypes.c_char * (stride * (n - 1) + 96)).from_address(rotations[0])
-    view = np.ndarray((n, 12), dtype=np.float64, buffer=memoryview(memory), strides=(stride, 8))
-    saved = view.copy()
-    view[...] = np.arange(12 * n, dtype=float).reshape(n, 12) + 0.5
-    mapped = all(
-        np.array_equal(oMg[i].rotation.T.ravel(), view[i, :9])
-        and np.array_equal(oMg[i].translation, view[i, 9:])
-        for i in range(n)
-    )
-    view[...] = saved
-    return view if mapped else None
-
-
 class ClearanceJudge:
     """Exact capsule distances (coal) from the follower to every obstacle and leader capsule.
 
@@ -221,6 +193,7 @@ class ClearanceJudge:
             fixed_capsules(follower), static_obstacles
         )
         self._Kf = follower.n_capsules
+        self._fast = compiled.active()  # the bodies placed by one kernel (_judge_kernels)
         # coal measures a capsule against these in closed form, from its axis alone
         self._roll_free = all(isinstance(g, _ROLL_FREE) for _, g, *_ in self.pieces)
         self._build_model()
@@ -343,6 +316,8 @@ class ClearanceJudge:
         lengths = np.array([c.halfLength for c in self.caps[:Kf] + self.leader_caps])
         points = np.flatnonzero(lengths < 1e-12)  # no axis to turn onto: along z
         self._points = points if points.size else None
+        self._point_mask = lengths < 1e-12
+        self._angles = angles
         # moving obstacles: those that only translate by their position alone, in one slice
         # of q; those that turn by their state, their pieces placed again when they turn
         self._positions: list[Callable[[float], tuple[float, float, float]]] = []
@@ -403,6 +378,11 @@ class ClearanceJudge:
         about its axis, so that coal's iterative pairs (GJK/EPA, converged to 1e-6) take
         the path they took pair by pair. Against the shapes coal measures in closed form
         the roll changes nothing, and is left as it was."""
+        if self._fast:
+            kernels.place_bodies(
+                self._segments, self._point_mask, self._roll_free, self._midpoints, self._angles
+            )
+            return
         mid_axis = self._mid_axis
         np.dot(self._segments_flat, _MID_AXIS, out=mid_axis)
         if self._points is not None:
