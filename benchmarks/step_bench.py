@@ -8,8 +8,10 @@ distances and the follower's controller with its avoidance terms), the floor mea
 the same run -- the bare pinocchio calls one step needs plus, with obstacles, one coal
 distance query per (follower capsule, obstacle or leader capsule or self) pair -- their
 ratio, and the real-time factor of the whole loop (plants, exact clearance judge and
-logging included). Goals: 7.1 ratio <= 3 and real-time factor >= 10 (issue 4); flagship
-median <= 150 us, ratio <= 3, real-time factor >= 5 (issue 5).
+logging included), after a short run in the same process that loads the compiled kernels.
+Goals: 7.1 ratio <= 3 and real-time factor >= 10; flagship median <= 150 us, p99 <= 300 us,
+ratio <= 3, real-time factor >= 5 (issue 13). ``ESCORT_COMPILED=0`` measures the reference
+path.
 
     .venv/bin/python benchmarks/step_bench.py [--scenario NAME ...] [--duration 5]
         [--method field cbf_qp]   (each scenario with each avoidance law, in turn)
@@ -91,6 +93,10 @@ def measure(name: str, duration: float, repeat: int, method: str = "field") -> d
     if isinstance(scenario, str):
         raise SystemExit(f"{name}: {scenario}")
     scenario = scenario.with_overrides(duration=duration)
+    # the compiled kernels are loaded from their on-disk cache (or compiled) at their first
+    # call in a process: a short run first, so that the figures are the loop's steady state
+    # (performance_report.py measures that one-off cost as the cold start)
+    simulate(scenario.with_overrides(duration=0.02))
     result = simulate(scenario)  # the whole loop: plants, judge, logging, summary
     steps_us = result.log["control_step_us"]
 

@@ -65,7 +65,7 @@ import numpy as np
 import pinocchio as pin
 
 from escort import compiled
-from escort.control import barrier_kernels
+from escort.control import _barrier_kernels as barrier_kernels
 from escort.errors import ControlError
 from escort.geometry import Obstacle
 from escort.geometry.shapes import Capsule, Sphere
