@@ -62,3 +62,33 @@ def helper(fn: F) -> F:
     rather than compiled as a function of its own: the cold start pays for one compilation
     per kernel, not one per helper and signature."""
     return cast(F, numba.njit(inline="always", error_model="numpy", fastmath=False)(fn))
+
+
+#: what :func:`warm` runs: the flagship (whole robot, leader links, self pairs, balls,
+#: walls) with the field law and with the barrier QP, and a UR5 and a Panda follower
+WARM_SCENES = (
+    ("7.5-moving-spheres-elbow-up", "field"),
+    ("7.5-moving-spheres-elbow-up", "cbf_qp"),
+    ("ur5-saturated-ttc", "field"),
+    ("panda-escape-at-rated-speed", "field"),
+)
+
+
+def warm() -> float:
+    """Load (or compile, with an empty cache) the kernels a typical run calls, by running a
+    few steps of :data:`WARM_SCENES` in this process; returns the seconds it took. A process
+    that forks a run per scene (a campaign worker) calls it once before its first fork, so
+    that its children inherit the machine code instead of loading it from disk each."""
+    import time
+
+    from escort.experiments.compare import with_method
+    from escort.sim.runner import simulate
+    from escort.sim.scenario import load_scenario
+
+    start = time.perf_counter()
+    if active():
+        for name, method in WARM_SCENES:
+            scenario = with_method(load_scenario(name), method)
+            if not isinstance(scenario, str):
+                simulate(scenario.with_overrides(duration=0.01))
+    return time.perf_counter() - start

@@ -230,11 +230,31 @@ def _wait(pid: int, fd: int, timeout_s: float) -> tuple[bytes, int | None, bool]
     return b"".join(chunks), status, False
 
 
+_warmed = False
+
+
+def _warm_once() -> None:
+    """Load the compiled kernels in this process before its first fork (escort.compiled.warm):
+    every child inherits them instead of loading them from disk (0.2-0.4 s a scene). A
+    failure here only means the children load them themselves."""
+    global _warmed
+    if _warmed:
+        return
+    _warmed = True
+    try:
+        from escort import compiled
+
+        compiled.warm()
+    except Exception:  # the scene's own run reports any real problem
+        pass
+
+
 def run_scene(task: SceneTask) -> dict[str, Any]:
     """Run one scene (module docstring): the record, with ``stem``, ``params``, ``host``,
     ``code`` (escort.provenance.source_digest of the worker's escort) and ``wall_s`` [s]."""
     from escort.provenance import source_digest
 
+    _warm_once()
     start = time.perf_counter()
     read_fd, write_fd = os.pipe()
     pid = os.fork()

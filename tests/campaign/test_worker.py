@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from escort.campaign import worker
 from escort.campaign.worker import SceneTask, run_scene
 from escort.sim.runner import run
 from escort.sim.scenario import load_scenario
@@ -91,3 +92,30 @@ def test_records_are_plain_json(status):
     assert record["status"] == status
     assert record["params"] == {"a": 1}
     json.dumps(record, allow_nan=False)
+
+
+def test_the_worker_loads_the_kernels_once_before_its_first_fork(monkeypatch):
+    """escort.compiled.warm runs in the worker's own process once, whatever the scenes."""
+    from escort import compiled
+
+    calls = []
+    monkeypatch.setattr(worker, "_warmed", False)
+    monkeypatch.setattr(compiled, "warm", lambda: calls.append(1) or 0.0)
+    worker._warm_once()
+    worker._warm_once()
+    assert calls == [1]
+    assert worker._warmed
+
+
+def test_warm_loads_the_kernels_of_a_typical_run():
+    from escort import compiled
+    from escort.control import _barrier_kernels, _follower_kernels
+    from escort.geometry.estimator import kernels
+
+    compiled.warm()
+    for fn in (
+        _follower_kernels.task_space_command,
+        kernels.measure,
+        _barrier_kernels.other_body_terms,
+    ):
+        assert fn.signatures, fn
