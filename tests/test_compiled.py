@@ -13,11 +13,11 @@ import math
 
 import numpy as np
 import pytest
-from agreement import disagreements
+from agreement import conditioning, disagreements
 
 from escort import compiled
 from escort.experiments.compare import with_method
-from escort.sim.loop import Simulation, Step
+from escort.sim.loop import Simulation
 from escort.sim.scenario import load_scenario, shipped_scenarios
 
 SCENARIOS = sorted(shipped_scenarios())
@@ -41,33 +41,6 @@ def _twins(name: str, method: str = "field") -> tuple[Simulation, Simulation]:
     with compiled.reference_path():
         reference = Simulation(scenario)
     return fast, reference
-
-
-def conditioning(step: Step) -> dict[str, float]:
-    """Outputs that carry the rounding of larger terms. W_p and W_o (in extra_position and
-    extra_orientation) are parts of one product W = J^-T tau: relative to |W|. The barrier
-    QP's logged direction n = W_p / |W_p|, W = J (ddq - ddq_0) (and the
-    projector I - n n^T), amplifies the rounding of ddq and ddq_0 by |J| |ddq| / |W_p|: a
-    QP that changes ddq mostly in the null space leaves a small W_p (8e-6 m/s^2 where
-    |ddq| = 23 rad/s^2 in panda-escape-at-rated-speed)."""
-    if step.avoidance is None:
-        return {}
-    out = {}
-    W_size = float(np.max(np.abs(step.avoidance.W)))
-    for part in ("extra_position", "extra_orientation"):  # parts of W = J^-T tau (+ gamma)
-        value = getattr(step.avoidance, part)
-        if value is not None and np.isfinite(W_size):
-            out[f"step.avoidance.{part}"] = max(1.0, W_size) / max(1.0, np.max(np.abs(value)))
-    if step.barrier is None:
-        return out
-    W = float(np.linalg.norm(step.avoidance.W[:3]))
-    if W <= 1e-12:
-        return out
-    terms = np.linalg.norm(step.kin.J[:3], 2) * (
-        np.linalg.norm(step.control.ddq) + np.linalg.norm(step.avoidance.joint_force)
-    )
-    kappa = max(1.0, float(terms) / W)
-    return {**out, "step.avoidance.normal": kappa, "step.avoidance.projector": kappa}
 
 
 def _set_state(sim: Simulation, state: dict[str, np.ndarray]) -> None:

@@ -2,10 +2,10 @@
 
 :func:`tracking_error` is :func:`escort.control.tracking.tracking_error` with
 :class:`escort.control.orientation.OrientationError` for a spatial robot, its Python-float
-algebra in one call. The caller computes R_e = R^T R_d with numpy, as the reference does:
-the error angle acos((tr R_e - 1) / 2) is ill-conditioned near zero (an ulp of the trace is
-1e-8 rad there), so R_e must be the reference's to the bit; from it on every formula is the
-reference's, in its order, on the same libm functions.
+algebra in one call. The caller computes R_e = R^T R_d with numpy, as the reference does,
+so that R_e is the reference's to the bit; from it on every formula is the reference's, in
+its order, on the same libm functions (the error angle is the reference's own
+:func:`~escort.control.orientation.error_angle`, compiled).
 """
 
 from __future__ import annotations
@@ -15,6 +15,9 @@ import math
 import numpy as np
 
 from escort.compiled import kernel
+from escort.control.orientation import error_angle
+
+_error_angle = kernel(error_angle)
 
 #: |cos(theta_e)| below this is the representation singularity of B (orientation.B_SINGULAR).
 B_SINGULAR = 1e-9
@@ -40,6 +43,7 @@ def tracking_error(
         out[3 + i] = v[i] - v_d[i]
         out[12 + i] = omega_d[i] - v[3 + i]
     r00, r10, r11, r20, r21, r22 = Re[0, 0], Re[1, 0], Re[1, 1], Re[2, 0], Re[2, 1], Re[2, 2]
+    r01, r02, r12 = Re[0, 1], Re[0, 2], Re[1, 2]
     phi = math.atan2(r10, r00)
     cf, sf = math.cos(phi), math.sin(phi)
     theta = math.atan2(-r20, cf * r00 + sf * r10)
@@ -47,7 +51,7 @@ def tracking_error(
     ct, st = math.cos(theta), math.sin(theta)
     if abs(ct) < B_SINGULAR:
         return 0.0, cf, sf, ct, st, 0.0, 0.0, 0.0, False
-    angle = math.acos(min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0))))
+    angle = _error_angle(r01, r02, r10, r12, r20, r21, r00 + r11 + r22)
     # R^T omega_e = B(Phi_e) Phi_e'
     w0 = R[0, 0] * out[12] + R[1, 0] * out[13] + R[2, 0] * out[14]
     w1 = R[0, 1] * out[12] + R[1, 1] * out[13] + R[2, 1] * out[14]

@@ -60,6 +60,17 @@ def B_dot(Phi: np.ndarray, Phi_dot: np.ndarray) -> np.ndarray:
     )
 
 
+def error_angle(
+    r01: float, r02: float, r10: float, r12: float, r20: float, r21: float, trace: float
+) -> float:
+    """The geodesic angle [rad] of a rotation R (its off-diagonal entries r_ij and its
+    trace): atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2), well-conditioned at every angle,
+    where acos((tr R - 1) / 2) loses half the digits near zero (an ulp of the trace is
+    1.5e-8 rad there). The compiled tracking error compiles this same function."""
+    s0, s1, s2 = r21 - r12, r02 - r20, r10 - r01
+    return math.atan2(0.5 * math.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 0.5 * (trace - 1.0))
+
+
 class OrientationError:
     """Phi_e, Phi_e' and the orientation loop's command at one instant (5.13)-(5.18).
 
@@ -74,7 +85,7 @@ class OrientationError:
     __slots__ = ("Phi", "Phi_dot", "R", "_B", "_Bdot_Phidot", "angle", "omega", "omega_e")
 
     def __init__(self, R: np.ndarray, omega: np.ndarray, R_d: np.ndarray, omega_d: np.ndarray):
-        (r00, _r01, _r02), (r10, r11, _r12), (r20, r21, r22) = (R.T @ R_d).tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (R.T @ R_d).tolist()
         phi = math.atan2(r10, r00)
         cf, sf = math.cos(phi), math.sin(phi)
         theta = math.atan2(-r20, cf * r00 + sf * r10)
@@ -85,7 +96,7 @@ class OrientationError:
                 "orientation error at the roll-pitch-yaw singularity (pitch error of 90 deg): "
                 "B(Phi_e) is not invertible (5.14)"
             )
-        self.angle = math.acos(min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0))))
+        self.angle = error_angle(r01, r02, r10, r12, r20, r21, r00 + r11 + r22)
         omega_e = omega_d - omega
         w0, w1, w2 = (R.T @ omega_e).tolist()  # R^T omega_e = B(Phi_e) Phi_e'
         # Phi_e' = B^-1 R^T omega_e (6.28), B^-1 written out as in B_inverse

@@ -47,9 +47,9 @@ def rk4_combine(
 
 
 @kernel
-def saturate(tau: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(tau clipped to [-limits, limits], per joint: the clipped value differs from tau).
-    NaN stays NaN and counts as saturated, as with ``np.clip`` and ``!=``."""
+def saturate(tau: np.ndarray, limits: np.ndarray, rounding: float) -> tuple[np.ndarray, np.ndarray]:
+    """(tau clipped to [-limits, limits], per joint: |tau| beyond its limit by more than
+    ``rounding`` of it, or NaN) (``Plant.saturate``)."""
     n = tau.shape[0]
     applied = np.empty(n)
     saturated = np.empty(n, dtype=np.bool_)
@@ -64,5 +64,5 @@ def saturate(tau: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, np.ndarra
         else:
             value = t
         applied[i] = value
-        saturated[i] = value != t
+        saturated[i] = not abs(t) <= lim * (1.0 + rounding)
     return applied, saturated

@@ -22,6 +22,11 @@ from escort.sim import _plant_kernels as kernels
 
 INTEGRATORS = ("rk4", "semi_implicit_euler")
 
+#: A torque beyond its limit by at most this fraction of it is not counted as saturated: a
+#: law that clips its own torque to the limit lands on it only to the last bits of its
+#: products (M ddq + h), and which side it lands on is rounding, not saturation.
+SATURATION_ROUNDING = 1e-12
+
 
 class Plant:
     """Integrates one robot's rigid-body dynamics under a piecewise-constant torque."""
@@ -71,13 +76,14 @@ class Plant:
         return arr
 
     def saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(applied torque, per-joint bool: limit active)."""
+        """(applied torque, per-joint bool: limit active: |tau| beyond its limit by more
+        than :data:`SATURATION_ROUNDING` of it, or NaN)."""
         if not self.limited:
             return tau, np.zeros(len(tau), dtype=bool)
         if self._fast:
-            return kernels.saturate(tau, self.torque_limits)
+            return kernels.saturate(tau, self.torque_limits, SATURATION_ROUNDING)
         applied = np.clip(tau, -self.torque_limits, self.torque_limits)
-        return applied, applied != tau
+        return applied, ~(np.abs(tau) <= self.torque_limits * (1.0 + SATURATION_ROUNDING))
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """ddq from (1.6) by ABA, friction included."""
