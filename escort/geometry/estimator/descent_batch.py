@@ -15,14 +15,19 @@ shape.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
+from escort import compiled
 from escort.geometry import descent
 from escort.geometry.base import Evaluation, Shape
+from escort.geometry.estimator import descent_kernels as dk
 from escort.geometry.estimator.batch import Batch, BatchInput
 from escort.geometry.estimator.canonical import DescentShapes
 from escort.geometry.estimator.params import DescentParams
 from escort.geometry.fast_ops import dot, matvec, vecmat
+from escort.geometry.shapes import Box, Capsule, Cylinder, Ellipsoid, Primitive, Sphere
 
 __all__ = ["DescentBatch"]
 
@@ -31,6 +36,30 @@ __all__ = ["DescentBatch"]
 #: batch that deep inside its range cannot leave it within one control step (5 cm in 1 ms is
 #: 50 m/s), so the broad phase would only confirm that it is near.
 NEAR_HYSTERESIS = 0.05
+
+
+def _canonical_row(shape: Primitive) -> np.ndarray | None:
+    """A primitive's row of descent_kernels.update's ``prm``: its canonical parameters and
+    kind (the run is set by the caller), None for a kind the kernel does not evaluate."""
+    cls, a, row = type(shape), shape._arr, np.zeros(16)
+    if cls is Sphere or cls is Ellipsoid:
+        row[14] = dk.QUADRIC
+        row[0:3] = a["w"] if cls is Sphere else a["inv_a2"]
+        row[3] = a["r2"] if cls is Sphere else 1.0
+        row[4:13] = np.asarray(a["H"]).ravel()
+    elif cls is Box:
+        row[14] = dk.BOX
+        row[0:3], row[3] = a["h"], shape.dim
+    elif cls is Cylinder:
+        row[14] = dk.CYLINDER
+        row[0], row[1] = a["r"], a["h"]
+    elif cls is Capsule:
+        row[14] = dk.CAPSULE
+        row[0:3], row[3:6], row[6], row[7] = a["p0"], a["u"], a["uu"], a["r"]
+        row[8:11], row[11:14] = a["perp"], a["w"]
+    else:
+        return None
+    return row
 
 
 class DescentBatch(Batch):
@@ -64,7 +93,42 @@ class DescentBatch(Batch):
         self.level = 1e-8 * self.size  # (Mg,) [m]
         self._level = self.level if self.n_pieces == 1 else 0.0  # R-function pieces: none
         self.convex = all(s.convex for s in shapes)
+        # The fast path (escort.compiled): one kernel per update where it knows the shapes.
+        self._fast = compiled.active() and self._fast_plan()
         self.reset()
+
+    def _fast_plan(self) -> bool:
+        """The compiled update's description of the batch (descent_kernels.update), if it
+        computes this batch: the ``"newton"`` rule, one iteration, primitives that are one
+        smooth piece each (spheres, ellipsoids, boxes, cylinders, capsules). Otherwise
+        False (the reference update)."""
+        prm = self.params
+        if not prm.newton or prm.iterations != 1 or self.n_pieces != 1:
+            return False
+        if not all(isinstance(s, Primitive) for s in self.shapes):
+            return False
+        rows = []
+        for run, kd in enumerate(self.evaluator.kinds):
+            for s in self.shapes[kd.columns]:
+                row = _canonical_row(cast("Primitive", s))
+                if row is None:
+                    return False
+                row[15] = run
+                rows.append(row)
+        shapes = self.shapes
+        Mg = len(shapes)
+        geo = np.zeros((Mg, 12))
+        geo[:, 0:3] = self.bound_center
+        geo[:, 3] = self.bound_radius
+        geo[:, 4] = self.bounded
+        geo[:, 5:8] = self.metric
+        geo[:, 8] = self.cap
+        geo[:, 9] = self.level
+        geo[:, 10] = prm.damping
+        geo[:, 11] = self.convex
+        self._prm, self._geo = np.array(rows), geo
+        self._no_mask = np.ones((1, 1), dtype=bool)
+        return True
 
     def reset(self) -> None:
         self.psi: np.ndarray | None = None
@@ -108,6 +172,89 @@ class DescentBatch(Batch):
 
     # ------------------------------------------------------------------ the update
     def compute(self, inputs: BatchInput) -> None:
+        if self._fast:
+            self._compute_fast(inputs)
+        else:
+            self._compute(inputs)
+
+    def _compute_fast(self, inputs: BatchInput) -> None:
+        """:meth:`_compute` in one kernel call (descent_kernels.update), the same state
+        carried; the cases the kernel leaves to the reference run :meth:`_compute`."""
+        cols, seg = self.columns, inputs.segments
+        K, Mg = seg.n_segments, len(self.shapes)
+        if self.psi is None:
+            self._allocate(K)
+        assert self.psi is not None
+        assert self.fresh is not None
+        flags = 0 if self._near_prev else 1
+        if self._reseed or self.fresh.any():
+            flags |= 2
+        if self.planar:
+            flags |= 4
+        mask = self._no_mask
+        if inputs.mask is not None:
+            mask = np.ascontiguousarray(inputs.mask[:, cols])
+            flags |= 8
+        if self.pieces is None:  # (restarted: every pair is evaluated again)
+            pb, pG, pH = np.zeros((K, Mg)), np.zeros((K, Mg, 3)), np.zeros((K, Mg, 3, 3))
+        else:
+            b, G, H = self.pieces
+            assert H is not None
+            pb = np.ascontiguousarray(b[..., 0])
+            pG = np.ascontiguousarray(G[..., 0, :])
+            pH = np.ascontiguousarray(H[..., 0, :, :])
+        n_psi, n_b = np.empty((K, Mg, 3)), np.empty((K, Mg, 1))
+        n_G, n_H = np.empty((K, Mg, 1, 3)), np.empty((K, Mg, 1, 3, 3))
+        n_fresh, n_radius = np.empty((K, Mg), dtype=bool), np.empty((K, Mg))
+        n_last_step, n_last_len = np.empty((K, Mg, 3)), np.empty((K, Mg))
+        out = inputs.out
+        status, near = dk.update(
+            self._prm,
+            self._geo,
+            flags,
+            seg.start,
+            seg.axis,
+            seg.inv_len2,
+            seg.radius,
+            inputs.rotation[cols],
+            inputs.origin[cols],
+            mask,
+            inputs.sensing_range,
+            self.psi,
+            pb,
+            pG,
+            pH,
+            self.fresh,
+            self._radius,
+            self._last_step,
+            self._last_len,
+            n_psi,
+            n_b[..., 0],
+            n_G[..., 0, :],
+            n_H[..., 0, :, :],
+            n_fresh,
+            n_radius,
+            n_last_step,
+            n_last_len,
+            cols.start or 0,
+            out.distance,
+            out.segment_param,
+            out.robot_point,
+            out.obstacle_point,
+            out.normal,
+        )
+        if status == dk.FALLBACK:
+            self._compute(inputs)
+        elif status == dk.FAR:
+            self.fresh[:] = True
+        else:
+            self.psi, self.pieces, self.fresh = n_psi, (n_b, n_G, n_H), n_fresh
+            self._radius, self._last_step, self._last_len = n_radius, n_last_step, n_last_len
+            self._near_prev = near
+            self._reseed = False
+
+    def _compute(self, inputs: BatchInput) -> None:
+        """The reference update."""
         cols, seg = self.columns, inputs.segments
         R, p = inputs.rotation[cols], inputs.origin[cols]
         A = vecmat(seg.start[:, None, :] - p, R)  # (K, Mg, 3) canonical frames
