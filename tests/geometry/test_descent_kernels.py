@@ -212,9 +212,9 @@ def test_shape_evaluations_agree():
         batch = DescentBatch(slice(0, 1), [shape], False, DistanceEstimator([shape], 1).params)
         assert batch._fast
         for pts in (Z, np.abs(Z) + 0.3):  # mixed, and all outside (the cylinder's fast branch)
-            n = pts.shape[0]
+            n, z = pts.shape[0], np.ascontiguousarray(pts)
             b, G, H = np.empty((n, 1)), np.empty((n, 1, 3)), np.empty((n, 1, 3, 3))
-            descent_kernels._evaluate_all(batch._prm, np.ascontiguousarray(pts), b, G, H)
+            descent_kernels._evaluate_all(batch._prm, z, z[:0], b, G, H, b, G, H)
             rb, rG, rH = batch.evaluator.evaluate(pts, 2)
             for x, y in ((b, rb[..., 0]), (G, rG[..., 0, :]), (H, rH[..., 0, :, :])):
                 assert np.all(np.abs(x - y) <= TOL * np.maximum(1.0, np.abs(y))), repr(shape)

@@ -12,11 +12,11 @@ The slide's metric has an eigenvalue of the damping (1e-9) along the segment, so
 amplifies rounding by about 1e9 there: the kernel repeats the reference's arithmetic to the
 bit. numpy's ``vecdot``, ``matvec`` and ``vecmat`` run through OpenBLAS, whose length-3 dot
 products are fused multiply-add chains (:func:`_dot`, :func:`_matvec`, :func:`_vecmat` repeat
-their order), and the 3x3 solve is LAPACK's, through numba's ``np.linalg.solve``. The rare
-cases (a projection whose line misses the model's zero set, which needs the eigenvalues of
-the curved projection; an axis touching or entering a shape, the penetration samples; an
-exactly singular metric) return :data:`FALLBACK` before any state is changed, and the batch
-runs its reference update instead.
+their order), and the 3x3 solve is LAPACK's dgesv, called as numba's ``np.linalg.solve``
+calls it. The rare cases (a projection whose line misses the model's zero set, which needs
+the eigenvalues of the curved projection; an axis touching or entering a shape, the
+penetration samples; an exactly singular metric) return :data:`FALLBACK` before any state is
+changed, and the batch runs its reference update instead.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+from numba.np.linalg import _LAPACK, F_INT_nptype
 
 from escort.compiled import kernel
 
@@ -41,6 +42,11 @@ QUADRIC, BOX, CYLINDER, CAPSULE = 1, 2, 3, 4
 #: left to the reference (nothing changed).
 OK, FAR, FALLBACK = 0, 1, 2
 
+#: LAPACK's dgesv as numba's np.linalg.solve calls it (scipy's LAPACK, the same bits as
+#: numpy's on these systems), without that function's checks and copies (seconds of compile).
+_xgesv = _LAPACK().numba_xgesv(types.float64)
+_KIND_D = ord("d")
+_F_INT = F_INT_nptype
 _TINY2 = 1e-60  # TINY_GRADIENT ** 2
 _FAR_COS = 0.866
 _NEAR_HYSTERESIS = 0.05
@@ -113,22 +119,22 @@ def _clip01(x: float) -> float:
 
 # ------------------------------------------------------------------ the shapes' evaluations
 @kernel
-def _cylinder_fast(prm: np.ndarray, Z: np.ndarray) -> np.ndarray:
+def _cylinder_fast(prm: np.ndarray, Z1: np.ndarray, Z2: np.ndarray) -> np.ndarray:
     """Per run of shapes (prm[:, 15]: one evaluation call each in the reference), whether
-    Cylinder._canonical takes its all-outside branch for the points Z (n, Mg, 3) evaluated
-    together (every point off the axis and outside: its radial unit x / rho is then computed
-    as x * (1 / rho))."""
+    Cylinder._canonical takes its all-outside branch for the points Z1 and Z2 (n, Mg, 3)
+    evaluated together (every point off the axis and outside: its radial unit x / rho is then
+    computed as x * (1 / rho))."""
     n_runs = int(prm[-1, 15]) + 1
     rho_min = np.full(n_runs, np.inf)
     out_min = np.full(n_runs, np.inf)
-    for j in range(Z.shape[1]):
+    for j in range(Z1.shape[1]):
         if prm[j, 14] != CYLINDER:
             continue
         r = int(prm[j, 15])
-        for i in range(Z.shape[0]):
-            x, y, zz = Z[i, j, 0], Z[i, j, 1], Z[i, j, 2]
-            rho = math.sqrt(x * x + y * y)
-            dr, dz = rho - prm[j, 0], abs(zz) - prm[j, 1]
+        for i in range(Z1.shape[0] + Z2.shape[0]):
+            z = Z1[i, j] if i < Z1.shape[0] else Z2[i - Z1.shape[0], j]
+            rho = math.sqrt(z[0] * z[0] + z[1] * z[1])
+            dr, dz = rho - prm[j, 0], abs(z[2]) - prm[j, 1]
             orr, ozz = _max(dr, 0.0), _max(dz, 0.0)
             out = math.sqrt(orr * orr + ozz * ozz)
             if not rho >= rho_min[r]:  # np.min: NaN wins
@@ -289,14 +295,28 @@ def _evaluate(
 
 @kernel
 def _evaluate_all(
-    prm: np.ndarray, Z: np.ndarray, b: np.ndarray, G: np.ndarray, H: np.ndarray
+    prm: np.ndarray,
+    Z1: np.ndarray,
+    Z2: np.ndarray,
+    b1: np.ndarray,
+    G1: np.ndarray,
+    H1: np.ndarray,
+    b2: np.ndarray,
+    G2: np.ndarray,
+    H2: np.ndarray,
 ) -> None:
-    """The pieces at the points Z (n, Mg, 3) evaluated together, into b (n, Mg), G, H."""
-    fast = _cylinder_fast(prm, Z)
-    for j in range(Z.shape[1]):
+    """The pieces at the points Z1 (n, Mg, 3) and Z2 (n or 0, Mg, 3) evaluated together (the
+    reference's one call for both), into b1 (n, Mg), G1, H1 and b2, G2, H2."""
+    fast = _cylinder_fast(prm, Z1, Z2)
+    two = Z2.shape[0] > 0
+    for j in range(Z1.shape[1]):
         f = fast[int(prm[j, 15])]
-        for i in range(Z.shape[0]):
-            b[i, j] = _evaluate(prm, j, Z[i, j, 0], Z[i, j, 1], Z[i, j, 2], f, G[i, j], H[i, j])
+        for i in range(Z1.shape[0]):
+            z = Z1[i, j]
+            b1[i, j] = _evaluate(prm, j, z[0], z[1], z[2], f, G1[i, j], H1[i, j])
+            if two:
+                z = Z2[i, j]
+                b2[i, j] = _evaluate(prm, j, z[0], z[1], z[2], f, G2[i, j], H2[i, j])
 
 
 # ------------------------------------------------------------------ the broad phase
@@ -310,8 +330,10 @@ def _canonical_segments(
     for k in range(K):
         for j in range(Mg):
             R, p = rotation[j], origin[j]
-            A[k, j] = _vecmat(start[k, 0] - p[0], start[k, 1] - p[1], start[k, 2] - p[2], R)
-            U[k, j] = _vecmat(axis[k, 0], axis[k, 1], axis[k, 2], R)
+            a0, a1, a2 = _vecmat(start[k, 0] - p[0], start[k, 1] - p[1], start[k, 2] - p[2], R)
+            u0, u1, u2 = _vecmat(axis[k, 0], axis[k, 1], axis[k, 2], R)
+            A[k, j, 0], A[k, j, 1], A[k, j, 2] = a0, a1, a2
+            U[k, j, 0], U[k, j, 1], U[k, j, 2] = u0, u1, u2
     return A, U
 
 
@@ -447,6 +469,48 @@ def _default_start(g: np.ndarray, A: np.ndarray, U: np.ndarray) -> tuple[float, 
     )
 
 
+@kernel
+def _start(
+    prm: np.ndarray,
+    geo: np.ndarray,
+    restart: bool,
+    A: np.ndarray,
+    U: np.ndarray,
+    psi: np.ndarray,
+    fresh: np.ndarray,
+    radius: np.ndarray,
+    last_step: np.ndarray,
+    last_len: np.ndarray,
+    cur: np.ndarray,
+    n_fresh: np.ndarray,
+    n_radius: np.ndarray,
+    n_last_step: np.ndarray,
+    n_last_len: np.ndarray,
+) -> bool:
+    """The state this update starts from, into ``cur`` and the ``n_*`` arrays: the kept one,
+    or (``restart``) DescentBatch._restart's, fresh pairs from the bounding sphere with a
+    full trust radius. Returns ``restart``."""
+    K, Mg = fresh.shape
+    for k in range(K):
+        for j in range(Mg):
+            n_fresh[k, j] = fresh[k, j]
+            n_radius[k, j] = radius[k, j]
+            n_last_len[k, j] = last_len[k, j]
+            for x in range(3):
+                cur[k, j, x] = psi[k, j, x]
+                n_last_step[k, j, x] = last_step[k, j, x]
+            if restart:
+                if fresh[k, j]:
+                    cur[k, j, 0], cur[k, j, 1], cur[k, j, 2] = _default_start(
+                        geo[j], A[k, j], U[k, j]
+                    )
+                    n_radius[k, j] = geo[j, 8]
+                    n_last_step[k, j, 0] = n_last_step[k, j, 1] = n_last_step[k, j, 2] = 0.0
+                    n_last_len[k, j] = np.inf
+                n_fresh[k, j] = False
+    return restart
+
+
 # ------------------------------------------------------------------ one step of one pair
 @kernel
 def _trust_radius(dev: float, tl: float, rs: float, cap: float) -> float:
@@ -475,23 +539,23 @@ def _slide(
     rad: float,
     Mx: np.ndarray,
     rhs: np.ndarray,
+    ipiv: np.ndarray,
 ) -> tuple[bool, float, float, float]:
     """descent._slide_one: the capped Riemannian Newton slide on one smooth piece (metric
-    (1 + mu) I - w U U^T + c H, solved by LAPACK as numpy does). (False, ...) where the
-    metric is exactly singular."""
+    (1 + mu) I - w U U^T + c H, solved by LAPACK's dgesv as numpy does, in the buffers Mx
+    (3, 3), rhs (2, 3), ipiv (3,)). (False, ...) where the metric is exactly singular."""
     n0, n1, n2 = n
     F0, F1, F2 = F
     Fn = _dot(n0, n1, n2, F0, F1, F2)
     S0, S1, S2 = F0 - Fn * n0, F1 - Fn * n1, F2 - Fn * n2
-    for r in range(3):
+    for r in range(3):  # Fortran order: Mx[q, r] is the metric's (r, q)
         for q in range(3):
-            Mx[r, q] = (((1.0 + mu) * (1.0 if r == q else 0.0)) - U[r] * (U[q] * w)) + c * Hm[r, q]
-    rhs[0, 0], rhs[1, 0], rhs[2, 0] = S0, S1, S2
-    rhs[0, 1], rhs[1, 1], rhs[2, 1] = n0, n1, n2
-    try:
-        X = np.linalg.solve(Mx, rhs)
-    except Exception:
+            Mx[q, r] = (((1.0 + mu) * (1.0 if r == q else 0.0)) - U[r] * (U[q] * w)) + c * Hm[r, q]
+    rhs[0, 0], rhs[0, 1], rhs[0, 2] = S0, S1, S2  # the right-hand sides' columns
+    rhs[1, 0], rhs[1, 1], rhs[1, 2] = n0, n1, n2
+    if _xgesv(_KIND_D, 3, 2, Mx.ctypes, 3, ipiv.ctypes, rhs.ctypes, 3) != 0:
         return False, 0.0, 0.0, 0.0
+    X = rhs.T
     y0, y1, y2 = X[0, 1], X[1, 1], X[2, 1]
     ratio = _dot(n0, n1, n2, X[0, 0], X[1, 0], X[2, 0]) / (_dot(n0, n1, n2, y0, y1, y2) + 1e-300)
     t0, t1, t2 = X[0, 0] - ratio * y0, X[1, 0] - ratio * y1, X[2, 0] - ratio * y2
@@ -515,6 +579,8 @@ def _step(
     radius: np.ndarray,
     last_step: np.ndarray,
     last_len: np.ndarray,
+    k: int,
+    j: int,
     psi_p: np.ndarray,
     psi_next: np.ndarray,
     P: np.ndarray,
@@ -522,11 +588,12 @@ def _step(
     F: np.ndarray,
     Mx: np.ndarray,
     rhs: np.ndarray,
+    ipiv: np.ndarray,
 ) -> tuple[int, float, bool]:
     """One pair: descent.measure (the curved projection onto the offset level, the segment
     point (4.12)) then DescentBatch._advance (the slide in the trust radius). Writes psi_p,
     psi's next value, P, the normal n and F = P - psi_p, updates the trust radius and the
-    last slide (radius, last_len: (1,) views, last_step (3,)); returns (status, s,
+    last slide (radius[k, j], last_len[k, j], last_step (3,)); returns (status, s,
     landed)."""
     cap, level, mu, convex = g[8], g[9], g[10], g[11] != 0.0
     G0, G1, G2 = G[0], G[1], G[2]
@@ -553,22 +620,22 @@ def _step(
     P0, P1, P2 = a0 + s * u0, a1 + s * u1, a2 + s * u2
     F0, F1, F2 = P0 - x0, P1 - x1, P2 - x2
     # DescentBatch._slide
-    rad = _trust_radius(b * inv_gn - level, last_len[0], radius[0], cap)
+    rad = _trust_radius(b * inv_gn - level, last_len[k, j], radius[k, j], cap)
     w = (1.0 if (s_raw > 0.0 and s_raw < 1.0) else 0.0) * inv_uu
     c = abs(_dot(n0, n1, n2, F0, F1, F2) * inv_gn)
-    ok, t0, t1, t2 = _slide(mu, convex, U, w, (n0, n1, n2), (F0, F1, F2), c, Hm, rad, Mx, rhs)
+    ok, t0, t1, t2 = _slide(mu, convex, U, w, (n0, n1, n2), (F0, F1, F2), c, Hm, rad, Mx, rhs, ipiv)
     if not ok:
         return FALLBACK, 0.0, False  # an exactly singular metric: the reference's plain step
     lf = 1.0 if landed else 0.0  # descent.newton_slide: no slide off the boundary
     t0, t1, t2 = t0 * lf, t1 * lf, t2 * lf
     if landed:
         rev = _dot(t0, t1, t2, last_step[0], last_step[1], last_step[2]) < 0.0
-        radius[0] = 0.5 * rad if rev else rad
+        radius[k, j] = 0.5 * rad if rev else rad
         last_step[0], last_step[1], last_step[2] = t0, t1, t2
-        last_len[0] = math.sqrt(_dot(t0, t1, t2, t0, t1, t2))
+        last_len[k, j] = math.sqrt(_dot(t0, t1, t2, t0, t1, t2))
     else:  # the radius this step's checks set, no step to judge next
-        radius[0] = rad
-        last_len[0] = np.inf
+        radius[k, j] = rad
+        last_len[k, j] = np.inf
     psi_p[0], psi_p[1], psi_p[2] = x0, x1, x2
     psi_next[0], psi_next[1], psi_next[2] = x0 + t0, x1 + t1, x2 + t2
     P[0], P[1], P[2] = P0, P1, P2
@@ -734,27 +801,15 @@ def update(
             _write_lower_bound(geo, A, U, s_c, dvec, dc, lower, start, axis, rotation, origin,
                                c0, out_d, out_s, out_P, out_Q, out_N)  # fmt: skip
             return FAR, False
-    cur = psi.copy()
+    cur = np.empty((K, Mg, 3))
+    restarted = _start(prm, geo, (flags & 2) != 0, A, U, psi, fresh, radius, last_step,
+                       last_len, cur, n_fresh, n_radius, n_last_step, n_last_len)  # fmt: skip
     cb, cG, cH = pb, pG, pH
-    n_fresh[:] = fresh
-    n_radius[:] = radius
-    n_last_step[:] = last_step
-    n_last_len[:] = last_len
-    if flags & 2:  # DescentBatch._restart: fresh pairs from the bounding sphere
-        for k in range(K):
-            for j in range(Mg):
-                if fresh[k, j]:
-                    cur[k, j, 0], cur[k, j, 1], cur[k, j, 2] = _default_start(
-                        geo[j], A[k, j], U[k, j]
-                    )
-                    n_radius[k, j] = geo[j, 8]
-                    n_last_step[k, j] = 0.0
-                    n_last_len[k, j] = np.inf
+    if restarted:  # every pair evaluated again (DescentBatch._restart)
         cb, cG, cH = np.empty((K, Mg)), np.empty((K, Mg, 3)), np.empty((K, Mg, 3, 3))
-        _evaluate_all(prm, cur, cb, cG, cH)
-        n_fresh[:] = False
-    Mx, rhs = np.empty((3, 3)), np.empty((3, 2))
-    pts = np.empty((2, K, Mg, 3))  # psi's next value, and the segment points
+        _evaluate_all(prm, cur, cur[:0], cb, cG, cH, cb, cG, cH)
+    Mx, rhs, ipiv = np.empty((3, 3)), np.empty((2, 3)), np.empty(3, dtype=_F_INT)
+    P = np.empty((K, Mg, 3))  # the segment points
     psi_p, nrm, Fv = np.empty((K, Mg, 3)), np.empty((K, Mg, 3)), np.empty((K, Mg, 3))
     sv = np.empty((K, Mg))
     landed = np.empty((K, Mg), dtype=np.bool_)
@@ -762,22 +817,14 @@ def update(
         for j in range(Mg):
             status, sv[k, j], landed[k, j] = _step(
                 geo[j], A[k, j], U[k, j], inv_len2[k], cur[k, j], cb[k, j], cG[k, j], cH[k, j],
-                n_radius[k:k + 1, j], n_last_step[k, j], n_last_len[k:k + 1, j],
-                psi_p[k, j], pts[0, k, j], pts[1, k, j], nrm[k, j], Fv[k, j], Mx, rhs,
+                n_radius, n_last_step[k, j], n_last_len, k, j,
+                psi_p[k, j], n_psi[k, j], P[k, j], nrm[k, j], Fv[k, j], Mx, rhs, ipiv,
             )  # fmt: skip
             if status != OK:
                 return status, False
     # The pieces at psi's next value and at the segment points, one evaluation.
-    eb, eG, eH = np.empty((2, K, Mg)), np.empty((2, K, Mg, 3)), np.empty((2, K, Mg, 3, 3))
-    _evaluate_all(prm, pts.reshape(2 * K, Mg, 3), eb.reshape(2 * K, Mg),
-                  eG.reshape(2 * K, Mg, 3), eH.reshape(2 * K, Mg, 3, 3))  # fmt: skip
-    status, near = _report(geo, seg_radius, sensing_range, cb, cG, eb[1], psi_p, nrm, Fv, sv,
-                           landed, start, axis, rotation, origin, n_fresh, c0, out_d, out_s,
-                           out_P, out_Q, out_N)  # fmt: skip
-    if status != OK:
-        return status, False
-    n_psi[:] = pts[0]
-    n_b[:] = eb[0]
-    n_G[:] = eG[0]
-    n_H[:] = eH[0]
-    return OK, near
+    b_at, G_at, H_at = np.empty((K, Mg)), np.empty((K, Mg, 3)), np.empty((K, Mg, 3, 3))
+    _evaluate_all(prm, n_psi, P, n_b, n_G, n_H, b_at, G_at, H_at)
+    return _report(geo, seg_radius, sensing_range, cb, cG, b_at, psi_p, nrm, Fv, sv, landed,
+                   start, axis, rotation, origin, n_fresh, c0, out_d, out_s, out_P, out_Q,
+                   out_N)  # fmt: skip
