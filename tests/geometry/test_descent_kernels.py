@@ -34,7 +34,7 @@ from escort.geometry import (
     Static,
     Superellipsoid,
 )
-from escort.geometry.estimator import descent_batch, descent_kernels
+from escort.geometry.estimator import box_kernels, boxes, descent_batch, descent_kernels
 from escort.geometry.estimator.descent_batch import DescentBatch
 from escort.spatial import exp_so3
 
@@ -218,3 +218,42 @@ def test_shape_evaluations_agree():
             rb, rG, rH = batch.evaluator.evaluate(pts, 2)
             for x, y in ((b, rb[..., 0]), (G, rG[..., 0, :]), (H, rH[..., 0, :, :])):
                 assert np.all(np.abs(x - y) <= TOL * np.maximum(1.0, np.abs(y))), repr(shape)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_closed_form_boxes_agree(seed, monkeypatch):
+    """``closed_form="all"``: the compiled segment-box (box_kernels) against the reference's,
+    rotated and planar boxes, segments parallel to faces, of zero length, entering a box (the
+    reference's depth estimate)."""
+    rng = np.random.default_rng(seed)
+    R = exp_so3(rng.normal(size=3))
+    obs = [
+        Obstacle(
+            Box([0, 0, 0], rng.uniform(0.03, 0.15, 3)),
+            Linear(rng.uniform(-0.4, 0.4, 3), rng.uniform(-0.2, 0.2, 3), R, rng.normal(size=3)),
+        ),
+        Obstacle(Box([0.3, 0.2, 0.4], [0.1, 0.05, 0.08]), Static()),  # axis-aligned
+        Obstacle(Box([-0.2, 0.3], [0.05, 0.1], rotation=0.3), Static()),  # a planar prism
+    ]  # fmt: skip
+    seen: collections.Counter = collections.Counter()
+
+    def counted(*args):
+        seen[bool(out := box_kernels.segment_boxes(*args))] += 1
+        return out
+
+    monkeypatch.setattr(boxes, "segment_boxes", counted)
+    radii = [0.05, 0.04, 0.03, 0.02]
+    with compiled.reference_path():
+        ref = DistanceEstimator(obs, 4, radii, 0.3, closed_form="all")
+    fast = DistanceEstimator(obs, 4, radii, 0.3, closed_form="all")
+    for k in range(300):
+        seg = rng.uniform(-0.6, 0.6, (4, 2, 3))
+        if k % 4 == 1:  # parallel to the static box's faces, beside it
+            seg[0] = [[0.45, 0.2, 0.2], [0.45, 0.2, 0.6]]
+            seg[1] = [[0.1, 0.3, 0.5], [0.5, 0.3, 0.5]]
+        elif k % 4 == 2:  # zero length, and through the static box
+            seg[2, 1] = seg[2, 0]
+            seg[3] = [[0.3, 0.2, 0.0], [0.3, 0.2, 0.8]]
+        _agree(ref.update(k * 1e-3, seg), fast.update(k * 1e-3, seg), f"step {k}")
+    assert seen[True] > 0
+    assert seen[False] > 0  # (through the static box: the reference's depth estimate)

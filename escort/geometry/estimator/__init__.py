@@ -52,8 +52,12 @@ The modules, one concept each:
 - :mod:`~escort.geometry.estimator.broad_phase` and
   :mod:`~escort.geometry.estimator.awake`: the sleeping obstacles and the awake columns;
 - :mod:`~escort.geometry.estimator.kernels`: the fast path (:mod:`escort.compiled`): the
-  closed forms, the gather and the rates of an update in one compiled call, the descent's
-  batches left to their reference implementation.
+  closed forms, the gather and the rates of an update in one compiled call, around the
+  batches below;
+- :mod:`~escort.geometry.estimator.descent_kernels`: a descent batch's update in one
+  compiled call (``"newton"``, one iteration, smooth primitives; the rare cases and every
+  other descent left to the reference);
+- :mod:`~escort.geometry.estimator.box_kernels`: the closed-form boxes, compiled.
 """
 
 from escort.geometry.estimator.batch import Batch, BatchInput

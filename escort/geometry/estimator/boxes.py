@@ -7,8 +7,10 @@ from typing import cast
 
 import numpy as np
 
+from escort import compiled
 from escort.geometry.base import PRISM_HALF_LENGTH, Shape
 from escort.geometry.estimator.batch import Batch, BatchInput
+from escort.geometry.estimator.box_kernels import segment_boxes
 from escort.geometry.fast_ops import matvec, vecmat
 from escort.geometry.segment import segment_box
 from escort.geometry.shapes import Box
@@ -29,10 +31,29 @@ class BoxBatch(Batch):
                 hh[2] = PRISM_HALF_LENGTH
             h.append(hh)
         self.half_extents = np.array(h)  # (Mb, 3) [m]; planar: a long prism
+        self._fast = compiled.active()  # (escort.compiled: box_kernels.segment_boxes)
 
     def compute(self, inputs: BatchInput) -> None:
         R, p = inputs.rotation[self.columns], inputs.origin[self.columns]
         seg = inputs.segments
+        if self._fast:
+            out = inputs.out
+            if segment_boxes(
+                seg.start,
+                seg.end,
+                seg.axis,
+                seg.radius,
+                R,
+                p,
+                self.half_extents,
+                self.columns.start or 0,
+                out.distance,
+                out.segment_param,
+                out.robot_point,
+                out.obstacle_point,
+                out.normal,
+            ):
+                return  # (else a segment touches or enters a box: the reference's)
         A = vecmat(seg.start[:, None, :] - p, R)  # (K, Mb, 3) box frame
         B = vecmat(seg.end[:, None, :] - p, R)
         bc = segment_box(A, B, self.half_extents, checked=False)

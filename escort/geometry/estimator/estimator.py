@@ -142,7 +142,8 @@ class DistanceEstimator:
         ]
         self.frames = ObstacleFrames(obs, self.layout)
         # The fast path (escort.compiled): the closed forms, the gather and the rates in one
-        # kernel; the other batches (the descent, boxes in closed form) stay the reference's.
+        # kernel; the other batches (the descent, boxes in closed form) compute themselves
+        # (descent_kernels, box_kernels) between its two stages.
         self._fast = compiled.active()
         if self._fast:
             self._columns_plan()

@@ -15,8 +15,10 @@ The same mathematics as the readable batches, pair by pair instead of array by a
 
 Every pair is computed on its own, so a pair gets the same bits whether its batch is measured
 whole or by the broad phase's awake subset. Columns of any other kind (the descent, boxes in
-closed form) are left to their reference batches, which write the same column buffers
-between the two stages of :func:`measure`.
+closed form) are left to their batches (compiled on their own:
+:mod:`~escort.geometry.estimator.descent_kernels`,
+:mod:`~escort.geometry.estimator.box_kernels`), which write the same column buffers between
+the two stages of :func:`measure`.
 """
 
 from __future__ import annotations
