@@ -44,7 +44,7 @@ OK, FAR, FALLBACK = 0, 1, 2
 
 #: LAPACK's dgesv as numba's np.linalg.solve calls it (scipy's LAPACK, the same bits as
 #: numpy's on these systems), without that function's checks and copies (seconds of compile).
-_xgesv = _LAPACK().numba_xgesv(types.float64)
+_xgesv = _LAPACK.numba_xgesv(types.float64)  # (scipy is imported when it is first called)
 _KIND_D = ord("d")
 _F_INT = F_INT_nptype
 _TINY2 = 1e-60  # TINY_GRADIENT ** 2
