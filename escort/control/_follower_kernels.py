@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from escort.compiled import kernel
+from escort.control.limits import ENVELOPE_ROUNDING
 
 # consts: the law's scalars and switches (1.0 / 0.0)
 KP, KD, KPO, KDO, POSTURE_KP, POSTURE_KD = 0, 1, 2, 3, 4, 5
@@ -265,10 +266,15 @@ def task_space_command(  # noqa: C901 (one level of calls: numba re-optimizes ea
         for j in range(nq):  # the envelope's clip (limits.enforce)
             tau[j] = h[j] + b * W[AVOID, j] + a * W[TRACK, j]
             x = ddq[j]
-            if has_envelope:
-                inside = inside and x >= W[LO, j] and x <= W[HI, j]
-                ddq[j] = min(max(x, W[LO, j]), W[HI, j])
-                limited = limited or ddq[j] != x
+            if has_envelope:  # on the bound to rounding is inside (follower.on_envelope)
+                lo, hi = W[LO, j], W[HI, j]
+                inside = (
+                    inside
+                    and x >= lo - ENVELOPE_ROUNDING * max(1.0, abs(lo))
+                    and x <= hi + ENVELOPE_ROUNDING * max(1.0, abs(hi))
+                )
+                ddq[j] = min(max(x, lo), hi)
+                limited = limited or abs(ddq[j] - x) > ENVELOPE_ROUNDING * max(1.0, abs(x))
     if kind != SCALED or limited:  # tau = M ddq + h
         _product(M, ddq, tau, nq, nq)
         for j in range(nq):

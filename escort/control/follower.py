@@ -32,7 +32,7 @@ from escort.control import _follower_kernels as fk
 from escort.control.avoidance import AvoidanceOutput
 from escort.control.effort import Effort, fit_command, prioritized_torque
 from escort.control.inverse import EXTRA, REGION, DampedFactor, DampedInverse
-from escort.control.limits import JointLimits
+from escort.control.limits import ENVELOPE_ROUNDING, JointLimits
 from escort.control.orientation import OrientationError, orientation_command
 from escort.control.tracking import TrackingError, tracking_error
 from escort.errors import ControlError
@@ -112,6 +112,14 @@ def positive(name: str, value: float) -> float:
     return value
 
 
+def on_envelope(ddq: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether ``ddq`` is inside the envelope ``bounds`` (lo, hi), to rounding."""
+    lo, hi = bounds
+    slack_lo = ENVELOPE_ROUNDING * np.maximum(1.0, np.abs(lo))
+    slack_hi = ENVELOPE_ROUNDING * np.maximum(1.0, np.abs(hi))
+    return bool(np.all((ddq >= lo - slack_lo) & (ddq <= hi + slack_hi)))
+
+
 def enforce_limits(
     limits: JointLimits | None,
     out: ControlOutput,
@@ -120,12 +128,16 @@ def enforce_limits(
 ) -> ControlOutput:
     """``out`` with its joint acceleration clipped to the joint limits' envelope (``bounds``:
     its range at this state, when the caller has it) and its torque recomputed,
-    M ddq + C dq + G (the plant clips what exceeds the torque limits)."""
+    M ddq + C dq + G (the plant clips what exceeds the torque limits); a command on the
+    envelope's bound to rounding (:data:`ENVELOPE_ROUNDING`) is clipped only."""
     if limits is None:
         return out
     ddq = limits.enforce(out.ddq, kin.q, kin.dq, bounds)
     if ddq is out.ddq:
         return out
+    moved = np.abs(ddq - out.ddq)
+    if np.all(moved <= ENVELOPE_ROUNDING * np.maximum(1.0, np.abs(out.ddq))):
+        return out._replace(ddq=ddq)
     M, h = kin.dynamics()
     return out._replace(tau=M @ ddq + h, ddq=ddq, limited=True)
 
@@ -284,8 +296,7 @@ class TaskSpaceController(FollowerController):
         rows, demand = avoidance.contact_rows, avoidance.contact_demand
         if rows is None or demand is None:
             return None
-        inside = np.all((scaled >= bounds[0]) & (scaled <= bounds[1]))
-        if effort.avoidance == 1.0 and inside:
+        if effort.avoidance == 1.0 and on_envelope(scaled, bounds):
             return None
         return self._fit(kin, rows, demand, effort.tracking, ddq_track, ddq_avoid, bounds)
 

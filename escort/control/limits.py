@@ -39,7 +39,14 @@ import numpy as np
 from escort.control.repulsion import JointLimitField
 from escort.errors import ControlError
 
-__all__ = ["BRAKING_TIME", "TIME_CONSTANT", "JointEnvelope", "JointLimits"]
+__all__ = ["BRAKING_TIME", "ENVELOPE_ROUNDING", "TIME_CONSTANT", "JointEnvelope", "JointLimits"]
+
+
+#: A command within this fraction of max(1, |bound|) outside the joint envelope is on its
+#: bound: a command scaled to end on the bound lands there only to the last bits of its
+#: products, and which side it lands on is rounding. It is clipped, but neither counted as
+#: limited nor handed to the contact fit (both paths of the follower law decide the same way).
+ENVELOPE_ROUNDING = 1e-12
 
 #: Time [s] a joint takes to reach or shed its rated speed (its deceleration is w / this).
 BRAKING_TIME = 0.3
