@@ -186,7 +186,7 @@ def render(
             a = after.get(s["stage"])
             lines.append(
                 f"| {indent}{s['stage']} | {s['us_per_step']:.1f} | "
-                f"{'-' if a is None else f'{a:.1f}'} |"
+                f"{'(in its parent row)' if a is None else f'{a:.1f}'} |"
             )
         lines.append(f"| whole loop | {ref['loop_us']:.1f} | {fast['loop_us']:.1f} |")
     d84 = next((r for r in distance["rows"] if r["case"] == "7x12"), None)
